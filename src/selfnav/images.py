@@ -1,0 +1,122 @@
+"""Scans as the paper's tiny grey images: a 1x67 lidar row, or 2x67 with a compass row.
+
+Pixel rules (SPEC section 4):
+
+* lidar row: ``round(255 * min(r, max) / max)``; ``+inf`` (nothing in range) and
+  ``NaN`` (invalid) map to 255 like a free beam, ``-inf`` (too close) to 0;
+* compass row: the column whose beam points at world bearing ``b`` gets
+  ``round(255 * (1 - |wrap(b - goal)| / 180))``: white towards the goal.
+
+Rounding is half-up, as MATLAB's ``round`` does for these non-negative values.
+Column ``k`` is beam ``10 k`` of the scan (LaserScan order, robot's right first).
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from selfnav.frames import wrap_deg
+from selfnav.lidar import LidarConfig
+
+Downsample = Literal["stride", "min"]
+
+#: One pixel every this many beams: 667 beams give 67 columns.
+DOWNSAMPLE_FACTOR = 10
+#: Pixels at or above this value are left alone by the paper's augmentation.
+AUGMENT_BELOW = 200
+
+
+def image_width(beams: int = 667, factor: int = DOWNSAMPLE_FACTOR) -> int:
+    """Columns of an image made from ``beams`` ranges (67 for the URG-04LX)."""
+    return -(-beams // factor)
+
+
+def downsample(
+    ranges: ArrayLike, method: Downsample = "stride", factor: int = DOWNSAMPLE_FACTOR
+) -> NDArray[np.float64]:
+    """One range every ``factor`` beams (``stride``) or the nearest of each window (``min``).
+
+    Works on one scan (beams,) or a batch (n, beams). ``min`` cannot miss a thin
+    obstacle between sampled beams; ``NaN`` beams are ignored unless a whole
+    window is invalid.
+    """
+    r = np.asarray(ranges, dtype=np.float64)
+    if method == "stride":
+        return r[..., ::factor].copy()
+    if method == "min":
+        starts = np.arange(0, r.shape[-1], factor)
+        filled = np.where(np.isnan(r), np.inf, r)
+        pooled = np.minimum.reduceat(filled, starts, axis=-1)
+        all_nan = np.logical_and.reduceat(np.isnan(r), starts, axis=-1)
+        return np.where(all_nan, np.nan, pooled)
+    raise ValueError(f"unknown downsampling {method!r}: expected 'stride' or 'min'")
+
+
+def _round_half_up(values: NDArray[np.float64]) -> NDArray[np.uint8]:
+    return np.floor(values + 0.5).clip(0, 255).astype(np.uint8)
+
+
+def lidar_row(ranges: ArrayLike, max_range_m: float = 5.6) -> NDArray[np.uint8]:
+    """Pixels of the lidar row from (already downsampled) ranges; any leading shape."""
+    r = np.asarray(ranges, dtype=np.float64)
+    r = np.where(np.isnan(r) | (r == np.inf), max_range_m, r)
+    r = np.where(r == -np.inf, 0.0, r)
+    return _round_half_up(255.0 * np.clip(r, 0.0, max_range_m) / max_range_m)
+
+
+def compass_row(
+    bearing_deg: ArrayLike, goal_bearing_deg: float, beam_angles_rad: NDArray[np.float64]
+) -> NDArray[np.uint8]:
+    """Pixels of the compass row for one bearing or a batch (n,) of bearings."""
+    bearing = np.asarray(bearing_deg, dtype=np.float64)[..., None]
+    beam_bearing = bearing - np.degrees(beam_angles_rad)  # bearings turn clockwise
+    off = np.abs(wrap_deg(beam_bearing - goal_bearing_deg))
+    return _round_half_up(255.0 * (1.0 - off / 180.0))
+
+
+def scan_to_image(
+    ranges: ArrayLike,
+    bearing_deg: ArrayLike,
+    goal_bearing_deg: float = 0.0,
+    rows: int = 2,
+    downsampling: Downsample = "stride",
+    lidar: LidarConfig | None = None,
+) -> NDArray[np.uint8]:
+    """A scan as a uint8 image (rows, 67): ``rows=1`` lidar only, ``rows=2`` compass on top.
+
+    Batches work too: ranges (n, beams) and bearings (n,) give (n, rows, 67).
+    """
+    lidar = lidar or LidarConfig()
+    r = np.asarray(ranges, dtype=np.float64)
+    if r.shape[-1] != lidar.beams:
+        raise ValueError(f"ranges must have {lidar.beams} beams, got shape {r.shape}")
+    if rows not in (1, 2):
+        raise ValueError(f"rows must be 1 (1x67) or 2 (2x67), got {rows!r}")
+    bottom = lidar_row(downsample(r, downsampling), lidar.max_range_m)
+    if rows == 1:
+        return bottom[..., None, :]
+    bearing = np.asarray(bearing_deg, dtype=np.float64)
+    if not np.all(np.isfinite(bearing)):
+        raise ValueError("bearing_deg must be finite")
+    angles = lidar.angles()[::DOWNSAMPLE_FACTOR]
+    top = compass_row(bearing, goal_bearing_deg, angles)
+    top = np.broadcast_to(top, bottom.shape)
+    return np.stack([top, bottom], axis=-2)
+
+
+def augment(
+    images: NDArray[np.uint8], rng: np.random.Generator, max_add: int = 9
+) -> NDArray[np.uint8]:
+    """The paper's augmentation: add 0..``max_add`` to every lidar pixel below 200.
+
+    Only the lidar row (the last) changes: objects appear slightly farther away,
+    which never turns a good decision bad. Returns a new array.
+    """
+    out = np.array(images, dtype=np.uint8, copy=True)
+    lidar_pixels = out[..., -1, :]
+    noise = rng.integers(0, max_add + 1, size=lidar_pixels.shape, dtype=np.uint8)
+    out[..., -1, :] = np.where(lidar_pixels < AUGMENT_BELOW, lidar_pixels + noise, lidar_pixels)
+    return out

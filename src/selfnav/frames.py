@@ -39,7 +39,9 @@ def bearing_to_yaw(bearing_deg: float) -> float:
     return wrap_rad(math.radians(90.0 - bearing_deg))
 
 
-def heading_offset_deg(bearing_deg: ArrayLike, goal_bearing_deg: float = 0.0) -> NDArray[np.float64]:
+def heading_offset_deg(
+    bearing_deg: ArrayLike, goal_bearing_deg: float = 0.0
+) -> NDArray[np.float64]:
     """Offset of the robot's bearing from the goal bearing, in (-180, 180].
 
     Positive means the robot faces clockwise of the goal, so the goal is on its left.

@@ -75,7 +75,9 @@ class RobotConfig:
         if self.loops <= 0 or not self.loop_period_s > 0:
             raise ValueError("RobotConfig.loops and loop_period_s must be positive")
         if self.bumper not in ("circle", "rectangle"):
-            raise ValueError(f"RobotConfig.bumper must be 'circle' or 'rectangle', got {self.bumper!r}")
+            raise ValueError(
+                f"RobotConfig.bumper must be 'circle' or 'rectangle', got {self.bumper!r}"
+            )
         for name in ("bumper_radius_m", "bumper_length_m", "bumper_width_m"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"RobotConfig.{name} must be > 0, got {getattr(self, name)!r}")

@@ -123,8 +123,19 @@ def cast_scan(
             # [lo, lo + span] may pass +pi; its part beyond wraps to the negative side.
             _cast_run(lo, lo + span, ax, ay, ex, ey, cos_b, sin_b, angle_min, inc, out)
             if lo + span > math.pi:
-                _cast_run(lo - _TWO_PI, lo + span - _TWO_PI, ax, ay, ex, ey, cos_b, sin_b,
-                          angle_min, inc, out)
+                _cast_run(
+                    lo - _TWO_PI,
+                    lo + span - _TWO_PI,
+                    ax,
+                    ay,
+                    ex,
+                    ey,
+                    cos_b,
+                    sin_b,
+                    angle_min,
+                    inc,
+                    out,
+                )
     for i in range(out.shape[0]):
         if out[i] > max_range:
             out[i] = math.inf
@@ -138,8 +149,21 @@ def cast_scans(
 ):  # pragma: no cover - compiled
     """:func:`cast_scan` for every row of poses (n, 3) into out (n, beams)."""
     for i in range(poses.shape[0]):
-        cast_scan(poses[i, 0], poses[i, 1], poses[i, 2], cos_b, sin_b, angle_min, inc,
-                  max_range, min_range, polygons, centres, radii, out[i])
+        cast_scan(
+            poses[i, 0],
+            poses[i, 1],
+            poses[i, 2],
+            cos_b,
+            sin_b,
+            angle_min,
+            inc,
+            max_range,
+            min_range,
+            polygons,
+            centres,
+            radii,
+            out[i],
+        )
 
 
 class Lidar:
@@ -154,18 +178,29 @@ class Lidar:
 
     def _args(self) -> tuple:
         c, o = self.config, self.obstacles
-        return (self._cos, self._sin, c.angle_min, c.angle_increment, c.max_range_m,
-                c.min_range_m, o.polygons, o.centres, o.radii)
+        return (
+            self._cos,
+            self._sin,
+            c.angle_min,
+            c.angle_increment,
+            c.max_range_m,
+            c.min_range_m,
+            o.polygons,
+            o.centres,
+            o.radii,
+        )
 
-    def scan(self, x: float, y: float, yaw: float,
-             rng: np.random.Generator | None = None) -> NDArray[np.float64]:
+    def scan(
+        self, x: float, y: float, yaw: float, rng: np.random.Generator | None = None
+    ) -> NDArray[np.float64]:
         """One scan from a pose; noise is drawn from ``rng`` when the model is on."""
         out = np.empty(self.config.beams)
         cast_scan(float(x), float(y), float(yaw), *self._args(), out)
         return self.add_noise(out, rng)
 
-    def scan_many(self, poses: NDArray[np.float64],
-                  rng: np.random.Generator | None = None) -> NDArray[np.float64]:
+    def scan_many(
+        self, poses: NDArray[np.float64], rng: np.random.Generator | None = None
+    ) -> NDArray[np.float64]:
         """Scans (n, beams) from poses (n, 3) ``[x, y, yaw]`` in one compiled call."""
         poses = np.ascontiguousarray(poses, dtype=np.float64)
         if poses.ndim != 2 or poses.shape[1] != 3:
@@ -174,8 +209,9 @@ class Lidar:
         cast_scans(poses, *self._args(), out)
         return self.add_noise(out, rng)
 
-    def add_noise(self, ranges: NDArray[np.float64],
-                  rng: np.random.Generator | None) -> NDArray[np.float64]:
+    def add_noise(
+        self, ranges: NDArray[np.float64], rng: np.random.Generator | None
+    ) -> NDArray[np.float64]:
         """Apply the accuracy and dropout model in place (no-op when it is off)."""
         c = self.config
         if not c.noise and c.dropout_prob == 0:

@@ -60,9 +60,7 @@ class Obstacles:
     n_boxes: int
 
     @classmethod
-    def from_boxes(
-        cls, boxes: NDArray[np.float64], width_m: float, length_m: float
-    ) -> Obstacles:
+    def from_boxes(cls, boxes: NDArray[np.float64], width_m: float, length_m: float) -> Obstacles:
         """Boxes ``[x, y, w, h, yaw]`` plus the walls of a ``width_m`` x ``length_m`` arena."""
         boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 5)
         every = np.vstack([boxes, wall_boxes(width_m, length_m)])

@@ -18,7 +18,7 @@ from selfnav.collision import sweep_many
 from selfnav.compass import CompassConfig, read_bearing_deg
 from selfnav.decision import Decision
 from selfnav.frames import Pose, bearing_to_yaw, goal_direction
-from selfnav.kinematics import RobotConfig, advance_xyyaw
+from selfnav.kinematics import RobotConfig
 from selfnav.lidar import Lidar, LidarConfig
 from selfnav.world import World
 
@@ -74,7 +74,9 @@ class Simulator:
         self.rng = np.random.default_rng(seed)
         self._moves = self.robot.move_table()
         gx, gy = goal_direction(self.goal_bearing_deg)
-        corners = np.array([[0, 0], [world.width, 0], [0, world.length], [world.width, world.length]])
+        corners = np.array(
+            [[0, 0], [world.width, 0], [0, world.length], [world.width, world.length]]
+        )
         self._goal_axis = np.array([gx, gy])
         self._goal_limit = float((corners @ self._goal_axis).max()) - goal_margin_m
         zone = world.start_zones[0]
@@ -114,7 +116,9 @@ class Simulator:
             radius = zone.r * math.sqrt(self.rng.random())
             angle = self.rng.uniform(-math.pi, math.pi)
             yaw = self.rng.uniform(-math.pi, math.pi)
-            candidate = Pose(zone.x + radius * math.cos(angle), zone.y + radius * math.sin(angle), yaw)
+            candidate = Pose(
+                zone.x + radius * math.cos(angle), zone.y + radius * math.sin(angle), yaw
+            )
             if self.world.is_free(candidate, self.robot.bumper_radius_m):
                 self._pose = candidate
                 return candidate
@@ -147,8 +151,14 @@ class Simulator:
 
     def _sweep(self, poses: NDArray, moves: NDArray):
         o = self.world.obstacles
-        return sweep_many(poses, np.ascontiguousarray(moves), self.robot.bumper_radius_m,
-                          o.polygons, o.centres, o.radii)
+        return sweep_many(
+            poses,
+            np.ascontiguousarray(moves),
+            self.robot.bumper_radius_m,
+            o.polygons,
+            o.centres,
+            o.radii,
+        )
 
     def step_many(
         self, poses: ArrayLike, decisions: ArrayLike

@@ -167,9 +167,7 @@ class World:
             "format": FORMAT,
             "width": self.width,
             "length": self.length,
-            "boxes": [
-                {"x": b.x, "y": b.y, "w": b.w, "h": b.h, "yaw": b.yaw} for b in self.boxes
-            ],
+            "boxes": [{"x": b.x, "y": b.y, "w": b.w, "h": b.h, "yaw": b.yaw} for b in self.boxes],
             "start_zones": [{"x": z.x, "y": z.y, "r": z.r} for z in self.start_zones],
         }
 
@@ -198,9 +196,7 @@ class World:
             StartZone(**_record(z, f"start_zones[{i}]", ("x", "y", "r"), {}))
             for i, z in enumerate(data["start_zones"])
         )
-        return cls(
-            _number(data["width"], "width"), _number(data["length"], "length"), boxes, zones
-        )
+        return cls(_number(data["width"], "width"), _number(data["length"], "length"), boxes, zones)
 
     def to_json(self) -> str:
         """Canonical JSON text: the same world always gives the same bytes."""
@@ -212,8 +208,9 @@ class World:
         try:
             data = json.loads(text)
         except json.JSONDecodeError as exc:
-            raise WorldError(f"{source}: not valid JSON ({exc.msg} at line {exc.lineno}, "
-                             f"column {exc.colno})") from None
+            raise WorldError(
+                f"{source}: not valid JSON ({exc.msg} at line {exc.lineno}, column {exc.colno})"
+            ) from None
         try:
             return cls.from_dict(data)
         except WorldError as exc:

@@ -105,8 +105,12 @@ def _gaps(candidate: NDArray, others: NDArray) -> NDArray:
 
 def _wall_gap(poly: NDArray, cfg: ArenaConfig) -> float:
     return float(
-        min(poly[:, 0].min(), cfg.width_m - poly[:, 0].max(),
-            poly[:, 1].min(), cfg.length_m - poly[:, 1].max())
+        min(
+            poly[:, 0].min(),
+            cfg.width_m - poly[:, 0].max(),
+            poly[:, 1].min(),
+            cfg.length_m - poly[:, 1].max(),
+        )
     )
 
 
@@ -149,6 +153,8 @@ def _drop_lonely(rows: list, polys: NDArray, cfg: ArenaConfig) -> tuple[list, ND
     for i, poly in enumerate(polys):
         others = np.delete(polys, i, axis=0)
         near_wall = _wall_gap(poly, cfg) <= cfg.max_neighbour_m
-        keep.append(near_wall or (len(others) > 0 and _gaps(poly, others).min() <= cfg.max_neighbour_m))
+        keep.append(
+            near_wall or (len(others) > 0 and _gaps(poly, others).min() <= cfg.max_neighbour_m)
+        )
     mask = np.array(keep, dtype=bool)
-    return [r for r, k in zip(rows, mask) if k], polys[mask]
+    return [r for r, k in zip(rows, mask, strict=True) if k], polys[mask]

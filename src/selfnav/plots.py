@@ -1,0 +1,143 @@
+"""Pictures: the arena (the paper's Figure A1), paths, and a scan beside its images (Figure 2).
+
+Matplotlib with the Agg backend, so it draws without a screen.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle, Polygon
+from numpy.typing import NDArray
+
+from selfnav.frames import Pose
+from selfnav.images import scan_to_image
+from selfnav.lidar import LidarConfig
+from selfnav.world import World
+
+TILE_M = 0.5
+BOX_COLOUR = "#8b5a2b"
+
+
+def draw_arena(ax: Axes, world: World, tiles: bool = False) -> None:
+    """Walls, boxes and numbered start zones in world coordinates (metres)."""
+    if tiles:
+        nx, ny = int(np.ceil(world.width / TILE_M)), int(np.ceil(world.length / TILE_M))
+        checker = (np.add.outer(np.arange(ny), np.arange(nx)) % 2).astype(float)
+        ax.imshow(
+            checker,
+            cmap="Greys",
+            vmin=-6,
+            vmax=8,
+            origin="lower",
+            interpolation="nearest",
+            extent=(0, nx * TILE_M, 0, ny * TILE_M),
+            zorder=0,
+        )
+    polygons = world.obstacles.polygons[: world.obstacles.n_boxes]
+    for poly in polygons:
+        ax.add_patch(Polygon(poly, closed=True, facecolor=BOX_COLOUR, edgecolor="black", lw=0.3))
+    for i, zone in enumerate(world.start_zones):
+        ax.add_patch(Circle((zone.x, zone.y), zone.r, facecolor="white", edgecolor="black", lw=0.6))
+        ax.text(zone.x, zone.y, str(i), ha="center", va="center", fontsize=5, clip_on=True)
+    ax.add_patch(
+        Polygon(
+            [[0, 0], [world.width, 0], [world.width, world.length], [0, world.length]],
+            closed=True,
+            fill=False,
+            edgecolor="black",
+            lw=2,
+        )
+    )
+    ax.set_xlim(-0.5, world.width + 0.5)
+    ax.set_ylim(-0.5, world.length + 0.5)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x, east (m)")
+    ax.set_ylabel("y, north (m)")
+
+
+def draw_path(
+    ax: Axes, pieces: list[NDArray[np.float64]], colour: str = "tab:blue", label: str | None = None
+) -> None:
+    """A driven path given as pieces (m, 2) between resets."""
+    for k, piece in enumerate(pieces):
+        ax.plot(piece[:, 0], piece[:, 1], color=colour, lw=0.8, label=label if k == 0 else None)
+
+
+def arena_figure(
+    world: World, tiles: bool = False, path: list[NDArray] | None = None, title: str | None = None
+) -> Figure:
+    """The whole arena, optionally with a path: the paper's Figure A1."""
+    fig, ax = plt.subplots(figsize=(3.6, 14), layout="constrained")
+    draw_arena(ax, world, tiles)
+    if path:
+        draw_path(ax, path, label="path")
+        ax.legend(loc="upper right", fontsize=7)
+    ax.set_title(
+        title or f"arena {world.width:g} x {world.length:g} m, {len(world.boxes)} boxes", fontsize=8
+    )
+    return fig
+
+
+def scan_figure(
+    world: World,
+    pose: Pose,
+    ranges: NDArray[np.float64],
+    bearing_deg: float,
+    goal_bearing_deg: float = 0.0,
+    lidar: LidarConfig | None = None,
+) -> Figure:
+    """A scan drawn in the arena beside its raw ranges and its 1x67 and 2x67 images (Figure 2)."""
+    lidar = lidar or LidarConfig()
+    fig = plt.figure(figsize=(11, 5.5), layout="constrained")
+    grid = fig.add_gridspec(3, 2, width_ratios=(1, 1.6), height_ratios=(2.2, 1, 1))
+    ax_map = fig.add_subplot(grid[:, 0])
+    draw_arena(ax_map, world)
+    angles = pose.yaw + lidar.angles()
+    shown = np.where(np.isfinite(ranges), ranges, lidar.max_range_m)
+    hx = pose.x + shown * np.cos(angles)
+    hy = pose.y + shown * np.sin(angles)
+    for i in range(0, len(angles), 4):
+        ax_map.plot([pose.x, hx[i]], [pose.y, hy[i]], color="tab:red", lw=0.3, alpha=0.5)
+    hit = np.isfinite(ranges)
+    ax_map.plot(hx[hit], hy[hit], ".", color="tab:red", ms=1.5)
+    ax_map.add_patch(Circle((pose.x, pose.y), 0.3, color="tab:blue"))
+    ax_map.arrow(
+        pose.x, pose.y, 0.6 * np.cos(pose.yaw), 0.6 * np.sin(pose.yaw), width=0.05, color="black"
+    )
+    reach = lidar.max_range_m + 0.5
+    ax_map.set_xlim(pose.x - reach, pose.x + reach)
+    ax_map.set_ylim(pose.y - reach, pose.y + reach)
+    ax_map.set_title(
+        f"scan at ({pose.x:.2f}, {pose.y:.2f}), bearing {bearing_deg:.1f} deg", fontsize=9
+    )
+
+    ax_raw = fig.add_subplot(grid[0, 1])
+    ax_raw.plot(np.degrees(lidar.angles()), np.where(np.isfinite(ranges), ranges, np.nan), lw=0.8)
+    ax_raw.set_xlabel("beam angle (deg, CCW from forward)")
+    ax_raw.set_ylabel("range (m)")
+    ax_raw.set_ylim(0, lidar.max_range_m * 1.05)
+    ax_raw.set_title("raw scan (667 beams; gaps: no return)", fontsize=9)
+    for row, rows in ((1, 1), (2, 2)):
+        ax = fig.add_subplot(grid[row, 1])
+        img = scan_to_image(ranges, bearing_deg, goal_bearing_deg, rows=rows, lidar=lidar)
+        ax.imshow(img, cmap="gray", vmin=0, vmax=255, aspect="auto", interpolation="nearest")
+        ax.set_yticks(range(rows), ["compass", "lidar"][2 - rows :])
+        ax.set_title(f"{rows}x{img.shape[1]} image", fontsize=9)
+    return fig
+
+
+def save_png(fig: Figure, path: str | Path, dpi: int = 150) -> Path:
+    """Write a figure as PNG and close it."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path

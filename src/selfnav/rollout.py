@@ -1,0 +1,89 @@
+"""Driving a controller through the simulator: the loop shared by demos and evaluation.
+
+The paper's protocol: decide, move, and reset to a random start zone whenever
+the robot collides or reaches the goal end; record every decision.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from tqdm.auto import tqdm
+
+from selfnav.controllers.base import Controller
+from selfnav.simulator import Simulator
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """One run, decision by decision.
+
+    Attributes:
+        starts: (n, 3) pose each decision was taken at.
+        ends: (n, 3) pose after its move (at first contact for a collision), before any reset.
+        decisions: (n,) decision numbers 1..3.
+        bearings_deg: (n,) compass bearing read before each decision.
+        collided: (n,) whether the move touched an obstacle.
+        reached_goal: (n,) whether the move ended at the goal end.
+        path_length_m: (n,) distance driven by each move.
+    """
+
+    starts: NDArray[np.float64]
+    ends: NDArray[np.float64]
+    decisions: NDArray[np.int8]
+    bearings_deg: NDArray[np.float64]
+    collided: NDArray[np.bool_]
+    reached_goal: NDArray[np.bool_]
+    path_length_m: NDArray[np.float64]
+
+    @property
+    def resets(self) -> NDArray[np.bool_]:
+        """(n,) whether the robot was reset after each decision."""
+        return self.collided | self.reached_goal
+
+    def path_pieces(self) -> list[NDArray[np.float64]]:
+        """Driven paths (m, 2) between resets, for plotting."""
+        pieces, current = [], [self.starts[0, :2]] if len(self.starts) else []
+        following = np.vstack([self.starts[1:, :2], self.ends[-1:, :2]])
+        for end, reset, nxt in zip(self.ends[:, :2], self.resets, following, strict=True):
+            current.append(end)
+            if reset:
+                pieces.append(np.array(current))
+                current = [nxt]
+        if len(current) > 1:
+            pieces.append(np.array(current))
+        return pieces
+
+
+def drive(
+    sim: Simulator,
+    controller: Controller,
+    decisions: int,
+    progress: bool = False,
+    desc: str = "driving",
+) -> Trajectory:
+    """Run ``controller`` for ``decisions`` moves from the simulator's current pose."""
+    if decisions <= 0:
+        raise ValueError(f"decisions must be > 0, got {decisions}")
+    n = decisions
+    starts, ends = np.empty((n, 3)), np.empty((n, 3))
+    chosen = np.empty(n, dtype=np.int8)
+    bearings, lengths = np.empty(n), np.empty(n)
+    collided, goal = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
+    for i in tqdm(range(n), desc=desc, unit="dec", disable=not progress, mininterval=0.5):
+        starts[i] = sim.pose.as_array()
+        bearings[i] = sim.bearing_deg
+        decision = controller.decide(sim.scan(), bearings[i], sim.goal_bearing_deg)
+        result = sim.step(decision)
+        chosen[i] = int(decision)
+        ends[i] = result.pose.as_array()
+        collided[i], goal[i], lengths[i] = (
+            result.collided,
+            result.reached_goal,
+            result.path_length_m,
+        )
+        if result.collided or result.reached_goal:
+            sim.reset()
+    return Trajectory(starts, ends, chosen, bearings, collided, goal, lengths)

@@ -124,7 +124,7 @@ def main() -> None:
     dec_api = rate(api_decisions, 5000, args.repeats)
 
     def batch_decisions():
-        ends, hit, _ = sim.step_many(poses, decisions)
+        ends, _, _ = sim.step_many(poses, decisions)
         sim.scan_many(ends)
 
     dec_batch = rate(batch_decisions, len(poses), args.repeats)

@@ -4,6 +4,12 @@ A collision is any contact along the whole motion, not only at its end. For the
 circular bumper the test is exact: the robot centre's path (a line or an arc)
 is intersected with the obstacle grown by the bumper radius, whose boundary is
 four offset edges and four corner circles; the first crossing is the contact.
+
+The rectangular bumper turns as it moves, so its swept shape has no simple closed
+form; it is checked at poses close enough that no point of the bumper moves more
+than ``RECT_STEP_M`` between two of them, and a pose counts as touching within
+half that distance. The test is conservative: it can report contact up to
+``RECT_STEP_M / 2`` early, never miss one.
 """
 
 from __future__ import annotations
@@ -18,6 +24,12 @@ from selfnav.kinematics import advance_xyyaw
 
 _TOL = 1e-12
 _INF = math.inf
+
+#: Largest motion of any rectangle-bumper point between two checked poses, metres.
+RECT_STEP_M = 0.004
+
+#: Bumper kinds, as the kernels number them.
+CIRCLE, RECTANGLE = 0, 1
 
 
 @njit(cache=True)
@@ -183,12 +195,92 @@ def first_contact(
 
 
 @njit(cache=True)
-def sweep_many(poses, moves, radius, polygons, centres, radii):  # pragma: no cover - compiled
+def _rectangle(x, y, yaw, half_length, half_width):  # pragma: no cover - compiled
+    """Corners (4, 2), CCW, of a robot-aligned rectangle centred on (x, y)."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    out = np.empty((4, 2))
+    for i, (lx, ly) in enumerate(((-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0))):
+        out[i, 0] = x + c * lx * half_length - s * ly * half_width
+        out[i, 1] = y + s * lx * half_length + c * ly * half_width
+    return out
+
+
+@njit(cache=True)
+def _separated(p, q):  # pragma: no cover - compiled
+    """Separating-axis test for two convex quadrilaterals: True when they do not overlap."""
+    for poly in (p, q):
+        for e in range(4):
+            ax = poly[(e + 1) % 4, 1] - poly[e, 1]
+            ay = poly[e, 0] - poly[(e + 1) % 4, 0]
+            lo1 = hi1 = p[0, 0] * ax + p[0, 1] * ay
+            lo2 = hi2 = q[0, 0] * ax + q[0, 1] * ay
+            for v in range(1, 4):
+                d1 = p[v, 0] * ax + p[v, 1] * ay
+                d2 = q[v, 0] * ax + q[v, 1] * ay
+                lo1, hi1 = min(lo1, d1), max(hi1, d1)
+                lo2, hi2 = min(lo2, d2), max(hi2, d2)
+            if hi1 < lo2 or hi2 < lo1:
+                return True
+    return False
+
+
+@njit(cache=True)
+def polygon_gap(p, q):  # pragma: no cover - compiled
+    """Distance between two convex quadrilaterals; 0 when they overlap."""
+    if not _separated(p, q):
+        return 0.0
+    best = _INF
+    for a, b in ((p, q), (q, p)):
+        for v in range(4):
+            for e in range(4):
+                best = min(
+                    best,
+                    _point_segment_distance(
+                        a[v, 0], a[v, 1], b[e, 0], b[e, 1], b[(e + 1) % 4, 0], b[(e + 1) % 4, 1]
+                    ),
+                )
+    return best
+
+
+@njit(cache=True)
+def rectangle_clearance(
+    x, y, yaw, half_length, half_width, polygons, centres, radii
+):  # pragma: no cover - compiled
+    """Distance from a rectangular bumper at a pose to the nearest obstacle."""
+    rect = _rectangle(x, y, yaw, half_length, half_width)
+    extent = math.hypot(half_length, half_width)
+    best = _INF
+    for k in range(polygons.shape[0]):
+        if math.hypot(centres[k, 0] - x, centres[k, 1] - y) - radii[k] - extent >= best:
+            continue
+        best = min(best, polygon_gap(rect, polygons[k]))
+    return best
+
+
+@njit(cache=True)
+def first_contact_rectangle(
+    x, y, yaw, linear_m, angular_rad, half_length, half_width, polygons, centres, radii
+):  # pragma: no cover - compiled
+    """Arc length at which a rectangular bumper first (conservatively) touches; inf if never."""
+    extent = math.hypot(half_length, half_width)
+    sweep = linear_m + abs(angular_rad) * extent
+    steps = max(1, int(math.ceil(sweep / RECT_STEP_M)))
+    for i in range(steps + 1):
+        f = i / steps
+        px, py, pyaw = advance_xyyaw(x, y, yaw, linear_m, angular_rad, f)
+        gap = rectangle_clearance(px, py, pyaw, half_length, half_width, polygons, centres, radii)
+        if gap <= 0.5 * RECT_STEP_M:
+            return max(0.0, (i - 1) / steps) * linear_m if i > 0 else 0.0
+    return _INF
+
+
+@njit(cache=True)
+def sweep_many(poses, moves, bumper, polygons, centres, radii):  # pragma: no cover - compiled
     """Drive each pose (n, 3) along its move (n, 2) ``[linear, angular]``, stopping at contact.
 
-    Returns end poses (n, 3) and the travelled arc lengths (n,); a move collided
-    exactly when its travelled length is shorter than its full length, or when
-    its bumper touched at the start (length 0).
+    ``bumper`` is ``[kind, radius, half_length, half_width]`` (kind CIRCLE or RECTANGLE).
+    Returns end poses (n, 3), whether each move collided (n,) and the travelled arc
+    lengths (n,).
     """
     n = poses.shape[0]
     ends = np.empty((n, 3))
@@ -197,8 +289,14 @@ def sweep_many(poses, moves, radius, polygons, centres, radii):  # pragma: no co
     for i in range(n):
         x, y, yaw = poses[i, 0], poses[i, 1], poses[i, 2]
         linear, angular = moves[i, 0], moves[i, 1]
-        contact = first_contact(x, y, yaw, linear, angular, radius, polygons, centres, radii)
-        hit[i] = contact <= linear
+        if bumper[0] == CIRCLE:
+            contact = first_contact(x, y, yaw, linear, angular, bumper[1], polygons, centres, radii)
+            hit[i] = contact <= linear
+        else:
+            contact = first_contact_rectangle(
+                x, y, yaw, linear, angular, bumper[2], bumper[3], polygons, centres, radii
+            )
+            hit[i] = contact < _INF
         fraction = 1.0
         if hit[i]:
             fraction = contact / linear if linear > 0.0 else 0.0

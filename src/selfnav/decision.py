@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from enum import IntEnum
+from numbers import Integral
 
 
 class Decision(IntEnum):
@@ -22,9 +23,9 @@ class Decision(IntEnum):
                 return cls[value.strip().upper()]
             except KeyError:
                 pass
-        elif isinstance(value, int) and not isinstance(value, bool):
+        elif isinstance(value, Integral) and not isinstance(value, bool):
             try:
-                return cls(value)
+                return cls(int(value))
             except ValueError:
                 pass
         names = ", ".join(d.name for d in cls)

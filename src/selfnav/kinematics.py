@@ -54,7 +54,8 @@ class RobotConfig:
         moves: the arc of each decision; the paper's results by default.
         loops: control loops per decision (the paper's 100).
         loop_period_s: one control loop, seconds (32 ms: Webots' default step).
-        bumper: ``"circle"`` (exact swept test) or ``"rectangle"``.
+        bumper: ``"circle"`` (exact swept test) or ``"rectangle"`` (conservative
+            within 2 mm, see :mod:`selfnav.collision`).
         bumper_radius_m: radius of the circular bumper, centred on the robot.
         bumper_length_m: rectangle bumper size along the robot's forward axis.
         bumper_width_m: rectangle bumper size across the robot.
@@ -93,6 +94,13 @@ class RobotConfig:
         if self.bumper == "circle":
             return self.bumper_radius_m
         return math.hypot(self.bumper_length_m, self.bumper_width_m) / 2.0
+
+    def bumper_array(self) -> NDArray[np.float64]:
+        """``[kind, radius, half_length, half_width]`` for the collision kernels."""
+        kind = 0.0 if self.bumper == "circle" else 1.0
+        return np.array(
+            [kind, self.bumper_radius_m, self.bumper_length_m / 2, self.bumper_width_m / 2]
+        )
 
     def move_table(self) -> NDArray[np.float64]:
         """Moves as a (4, 2) array indexed by decision number (row 0 unused), for kernels."""

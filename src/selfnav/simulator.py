@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from selfnav.collision import sweep_many
+from selfnav.collision import rectangle_clearance, sweep_many
 from selfnav.compass import CompassConfig, read_bearing_deg
 from selfnav.decision import Decision
 from selfnav.frames import Pose, bearing_to_yaw, goal_direction
@@ -65,8 +65,7 @@ class Simulator:
             raise ValueError(f"goal_bearing_deg must be finite, got {goal_bearing_deg!r}")
         self.world = world
         self.robot = robot or RobotConfig()
-        if self.robot.bumper != "circle":
-            raise NotImplementedError("the simulator supports the circular bumper only for now")
+        self._bumper = self.robot.bumper_array()
         self.lidar = Lidar(world.obstacles, lidar)
         self.compass = compass or CompassConfig()
         self.goal_bearing_deg = float(goal_bearing_deg)
@@ -93,8 +92,19 @@ class Simulator:
         """A magnetometer reading: compass bearing, degrees CW from north, maybe noisy."""
         return read_bearing_deg(self._pose.yaw, self.compass, self.rng)
 
+    def fits(self, pose: Pose) -> bool:
+        """Whether the robot's bumper fits at ``pose`` without touching anything."""
+        if self.robot.bumper == "circle":
+            return self.world.is_free(pose, self.robot.bumper_radius_m)
+        o = self.world.obstacles
+        half_length, half_width = self._bumper[2], self._bumper[3]
+        gap = rectangle_clearance(
+            pose.x, pose.y, pose.yaw, half_length, half_width, o.polygons, o.centres, o.radii
+        )
+        return gap > 0.0
+
     def _checked(self, pose: Pose) -> Pose:
-        if not self.world.is_free(pose, self.robot.bumper_radius_m):
+        if not self.fits(pose):
             raise ValueError(
                 f"pose ({pose.x:.3f}, {pose.y:.3f}) is not free: the bumper would touch a box "
                 "or wall there, or it lies outside the arena"
@@ -119,7 +129,7 @@ class Simulator:
             candidate = Pose(
                 zone.x + radius * math.cos(angle), zone.y + radius * math.sin(angle), yaw
             )
-            if self.world.is_free(candidate, self.robot.bumper_radius_m):
+            if self.fits(candidate):
                 self._pose = candidate
                 return candidate
         raise RuntimeError("no start zone has room for the robot's bumper")
@@ -154,7 +164,7 @@ class Simulator:
         return sweep_many(
             poses,
             np.ascontiguousarray(moves),
-            self.robot.bumper_radius_m,
+            self._bumper,
             o.polygons,
             o.centres,
             o.radii,

@@ -27,7 +27,7 @@ def test_front_face_stops_at_the_box_within_the_step():
     sim.reset(Pose(2.0, 5.0, 0.0))
     r = sim.step(Decision.STRAIGHT)
     assert r.collided
-    assert 0.3 - RECT_STEP_M <= r.path_length_m <= 0.3
+    assert 0.3 - 1.5 * RECT_STEP_M <= r.path_length_m <= 0.3
 
 
 def test_corner_sweep_while_turning_on_the_spot_is_caught():

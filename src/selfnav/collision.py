@@ -8,8 +8,9 @@ four offset edges and four corner circles; the first crossing is the contact.
 The rectangular bumper turns as it moves, so its swept shape has no simple closed
 form; it is checked at poses close enough that no point of the bumper moves more
 than ``RECT_STEP_M`` between two of them, and a pose counts as touching within
-half that distance. The test is conservative: it can report contact up to
-``RECT_STEP_M / 2`` early, never miss one.
+half that distance. The test is conservative: it never misses a contact, and
+stops the robot at the last checked pose before it, at most
+``1.5 * RECT_STEP_M`` short of the true contact.
 """
 
 from __future__ import annotations

@@ -73,7 +73,7 @@ class LidarConfig:
 
     def angles(self) -> NDArray[np.float64]:
         """Every beam's angle, radians, counter-clockwise from forward."""
-        return self.angle_min + np.arange(self.beams) * self.angle_increment
+        return self.angle_min + np.arange(self.beams, dtype=np.float64) * self.angle_increment
 
 
 @njit(cache=True)

@@ -49,7 +49,7 @@ def draw_arena(ax: Axes, world: World, tiles: bool = False) -> None:
         ax.text(zone.x, zone.y, str(i), ha="center", va="center", fontsize=5, clip_on=True)
     ax.add_patch(
         Polygon(
-            [[0, 0], [world.width, 0], [world.width, world.length], [0, world.length]],
+            np.array([[0, 0], [world.width, 0], [world.width, world.length], [0, world.length]]),
             closed=True,
             fill=False,
             edgecolor="black",

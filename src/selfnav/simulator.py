@@ -76,8 +76,8 @@ class Simulator:
         corners = np.array(
             [[0, 0], [world.width, 0], [0, world.length], [world.width, world.length]]
         )
-        self._goal_axis = np.array([gx, gy])
-        self._goal_limit = float((corners @ self._goal_axis).max()) - goal_margin_m
+        self._goal_axis = (gx, gy)
+        self._goal_limit = float((corners @ np.array([gx, gy])).max()) - goal_margin_m
         zone = world.start_zones[0]
         self._pose = self._checked(Pose(zone.x, zone.y, bearing_to_yaw(self.goal_bearing_deg)))
 
@@ -147,7 +147,8 @@ class Simulator:
     # -- motion --------------------------------------------------------------
     def at_goal(self, pose: Pose) -> bool:
         """Whether ``pose`` is within the goal margin of the far wall along the goal bearing."""
-        return float(self._goal_axis @ (pose.x, pose.y)) >= self._goal_limit
+        gx, gy = self._goal_axis
+        return gx * pose.x + gy * pose.y >= self._goal_limit
 
     def step(self, decision: Decision | int | str) -> StepResult:
         """Drive one decision's arc; stop at the first contact if there is one."""

@@ -100,21 +100,7 @@ def scan_figure(
     grid = fig.add_gridspec(3, 2, width_ratios=(1, 1.6), height_ratios=(2.2, 1, 1))
     ax_map = fig.add_subplot(grid[:, 0])
     draw_arena(ax_map, world)
-    angles = pose.yaw + lidar.angles()
-    shown = np.where(np.isfinite(ranges), ranges, lidar.max_range_m)
-    hx = pose.x + shown * np.cos(angles)
-    hy = pose.y + shown * np.sin(angles)
-    for i in range(0, len(angles), 4):
-        ax_map.plot([pose.x, hx[i]], [pose.y, hy[i]], color="tab:red", lw=0.3, alpha=0.5)
-    hit = np.isfinite(ranges)
-    ax_map.plot(hx[hit], hy[hit], ".", color="tab:red", ms=1.5)
-    ax_map.add_patch(Circle((pose.x, pose.y), 0.3, color="tab:blue"))
-    ax_map.arrow(
-        pose.x, pose.y, 0.6 * np.cos(pose.yaw), 0.6 * np.sin(pose.yaw), width=0.05, color="black"
-    )
-    reach = lidar.max_range_m + 0.5
-    ax_map.set_xlim(pose.x - reach, pose.x + reach)
-    ax_map.set_ylim(pose.y - reach, pose.y + reach)
+    draw_scan(ax_map, pose, ranges, lidar)
     ax_map.set_title(
         f"scan at ({pose.x:.2f}, {pose.y:.2f}), bearing {bearing_deg:.1f} deg", fontsize=9
     )
@@ -132,6 +118,40 @@ def scan_figure(
         ax.set_yticks(range(rows), ["compass", "lidar"][2 - rows :])
         ax.set_title(f"{rows}x{img.shape[1]} image", fontsize=9)
     return fig
+
+
+def draw_scan(ax: Axes, pose: Pose, ranges: NDArray[np.float64], lidar: LidarConfig) -> None:
+    """The robot, its heading and its scan's rays and hits, in world coordinates."""
+    angles = pose.yaw + lidar.angles()
+    shown = np.where(np.isfinite(ranges), ranges, lidar.max_range_m)
+    hx = pose.x + shown * np.cos(angles)
+    hy = pose.y + shown * np.sin(angles)
+    for i in range(0, len(angles), 4):
+        ax.plot([pose.x, hx[i]], [pose.y, hy[i]], color="tab:red", lw=0.3, alpha=0.5)
+    hit = np.isfinite(ranges)
+    ax.plot(hx[hit], hy[hit], ".", color="tab:red", ms=1.5)
+    ax.add_patch(Circle((pose.x, pose.y), 0.3, color="tab:blue"))
+    ax.arrow(
+        pose.x, pose.y, 0.6 * np.cos(pose.yaw), 0.6 * np.sin(pose.yaw), width=0.05, color="black"
+    )
+    reach = lidar.max_range_m + 0.5
+    ax.set_xlim(pose.x - reach, pose.x + reach)
+    ax.set_ylim(pose.y - reach, pose.y + reach)
+
+
+def render_rgb(
+    world: World, pose: Pose, ranges: NDArray[np.float64], lidar: LidarConfig, size_px: int = 400
+) -> NDArray[np.uint8]:
+    """A top-down view around the robot as an RGB array (size_px, size_px, 3)."""
+    fig = plt.figure(figsize=(4, 4), dpi=size_px / 4)
+    ax = fig.add_axes((0, 0, 1, 1))
+    draw_arena(ax, world)
+    draw_scan(ax, pose, ranges, lidar)
+    ax.set_axis_off()
+    fig.canvas.draw()
+    rgb = np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()  # type: ignore[attr-defined]
+    plt.close(fig)
+    return rgb
 
 
 def save_png(fig: Figure, path: str | Path, dpi: int = 150) -> Path:

@@ -6,7 +6,8 @@ the robot collides or reaches the goal end; record every decision.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field, fields
+from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
@@ -14,6 +15,8 @@ from tqdm.auto import tqdm
 
 from selfnav.controllers.base import Controller
 from selfnav.simulator import Simulator
+
+RUN_FORMAT = "selfnav-run/1"
 
 
 @dataclass(frozen=True)
@@ -28,6 +31,10 @@ class Trajectory:
         collided: (n,) whether the move touched an obstacle.
         reached_goal: (n,) whether the move ended at the goal end.
         path_length_m: (n,) distance driven by each move.
+        scans: (n, beams) float32 ranges each decision was taken on (REP 117); empty
+            (0, 0) when the run was built without them.
+        goal_bearing_deg: the goal bearing of the run.
+        decision_period_s: how long each move lasted, seconds.
     """
 
     starts: NDArray[np.float64]
@@ -37,6 +44,40 @@ class Trajectory:
     collided: NDArray[np.bool_]
     reached_goal: NDArray[np.bool_]
     path_length_m: NDArray[np.float64]
+    scans: NDArray[np.float32] = field(default_factory=lambda: np.empty((0, 0), np.float32))
+    goal_bearing_deg: float = 0.0
+    decision_period_s: float = 3.2
+
+    def __len__(self) -> int:
+        return len(self.decisions)
+
+    def save(self, path: str | Path) -> Path:
+        """Write the run as a compressed ``.npz`` (plain arrays; loading runs no code)."""
+        path = Path(path)
+        tmp = path.with_name(path.name + ".tmp.npz")
+        np.savez_compressed(
+            tmp,
+            format=np.array(RUN_FORMAT),
+            **{f.name: np.asarray(getattr(self, f.name)) for f in fields(self)},
+        )
+        tmp.replace(path)
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> Trajectory:
+        """Read a run written by :meth:`save`; errors name the file and the problem."""
+        path = Path(path)
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                found = str(data["format"]) if "format" in data else None
+                if found != RUN_FORMAT:
+                    raise ValueError(f"{path}: not a {RUN_FORMAT} run (format {found!r})")
+                values = {f.name: data[f.name] for f in fields(cls)}
+        except (OSError, KeyError, EOFError) as exc:
+            raise ValueError(f"{path}: cannot read run ({exc})") from None
+        values["goal_bearing_deg"] = float(values["goal_bearing_deg"])
+        values["decision_period_s"] = float(values["decision_period_s"])
+        return cls(**values)
 
     @property
     def resets(self) -> NDArray[np.bool_]:
@@ -72,10 +113,13 @@ def drive(
     chosen = np.empty(n, dtype=np.int8)
     bearings, lengths = np.empty(n), np.empty(n)
     collided, goal = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
+    scans = np.empty((n, sim.lidar.config.beams), dtype=np.float32)
     for i in tqdm(range(n), desc=desc, unit="dec", disable=not progress, mininterval=0.5):
         starts[i] = sim.pose.as_array()
         bearings[i] = sim.bearing_deg
-        decision = controller.decide(sim.scan(), bearings[i], sim.goal_bearing_deg)
+        ranges = sim.scan()
+        scans[i] = ranges
+        decision = controller.decide(ranges, bearings[i], sim.goal_bearing_deg)
         result = sim.step(decision)
         chosen[i] = int(decision)
         ends[i] = result.pose.as_array()
@@ -86,4 +130,15 @@ def drive(
         )
         if result.collided or result.reached_goal:
             sim.reset()
-    return Trajectory(starts, ends, chosen, bearings, collided, goal, lengths)
+    return Trajectory(
+        starts,
+        ends,
+        chosen,
+        bearings,
+        collided,
+        goal,
+        lengths,
+        scans,
+        sim.goal_bearing_deg,
+        sim.robot.decision_period_s,
+    )

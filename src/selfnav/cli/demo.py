@@ -24,7 +24,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="drive a simple controller on the default arena and draw it",
         description="Generate the default arena (or load --world), drive the greedy lidar "
         "controller for --decisions moves with the paper's resets, and write world.json, "
-        "arena.png (Figure A1 with the path), scan.png (Figure 2) and summary.json to --out.",
+        "run.npz (the run, for replay and bag export), arena.png (Figure A1 with the path), "
+        "scan.png (Figure 2) and summary.json to --out.",
     )
     p.add_argument("--out", type=Path, required=True, help="output directory")
     p.add_argument("--seed", type=int, default=0, help="world and run seed (default 0)")
@@ -51,6 +52,7 @@ def run(args: argparse.Namespace) -> int:
         "northward_m": round(float((run_.ends[:, 1] - run_.starts[:, 1]).sum()), 3),
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+    run_.save(out / "run.npz")
     save_png(
         arena_figure(
             world,
@@ -62,5 +64,5 @@ def run(args: argparse.Namespace) -> int:
     )
     save_png(scan_figure(world, sim.pose, sim.scan(), sim.bearing_deg), out / "scan.png")
     print(json.dumps(summary))
-    print(f"wrote {out}/world.json, arena.png, scan.png, summary.json")
+    print(f"wrote {out}/world.json, run.npz, arena.png, scan.png, summary.json")
     return 0

@@ -12,9 +12,9 @@ import sys
 from collections.abc import Sequence
 
 from selfnav import __version__
-from selfnav.cli import demo, scan, world
+from selfnav.cli import bag, collect, demo, export_images, scan, stats, world
 
-COMMANDS = (demo, world, scan)
+COMMANDS = (demo, world, scan, bag, collect, export_images, stats)
 
 
 def build_parser() -> argparse.ArgumentParser:

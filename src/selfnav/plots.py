@@ -1,18 +1,17 @@
 """Pictures: the arena (the paper's Figure A1), paths, and a scan beside its images (Figure 2).
 
-Matplotlib with the Agg backend, so it draws without a screen.
+Figures are built as bare ``matplotlib.figure.Figure`` objects on the Agg canvas,
+never through pyplot, so they draw without a screen and leave a user's backend alone.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.collections import LineCollection, PatchCollection
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Polygon
 from numpy.typing import NDArray
@@ -24,6 +23,15 @@ from selfnav.world import World
 
 TILE_M = 0.5
 BOX_COLOUR = "#8b5a2b"
+
+
+def new_figure(
+    figsize: tuple[float, float], dpi: float = 100.0, layout: str | None = "constrained"
+) -> Figure:
+    """A figure on its own Agg canvas, outside pyplot's global state."""
+    fig = Figure(figsize=figsize, dpi=dpi, layout=layout)
+    FigureCanvasAgg(fig)
+    return fig
 
 
 def draw_arena(ax: Axes, world: World, tiles: bool = False) -> None:
@@ -42,8 +50,8 @@ def draw_arena(ax: Axes, world: World, tiles: bool = False) -> None:
             zorder=0,
         )
     polygons = world.obstacles.polygons[: world.obstacles.n_boxes]
-    for poly in polygons:
-        ax.add_patch(Polygon(poly, closed=True, facecolor=BOX_COLOUR, edgecolor="black", lw=0.3))
+    boxes = [Polygon(poly, closed=True) for poly in polygons]
+    ax.add_collection(PatchCollection(boxes, facecolor=BOX_COLOUR, edgecolor="black", lw=0.3))
     for i, zone in enumerate(world.start_zones):
         ax.add_patch(Circle((zone.x, zone.y), zone.r, facecolor="white", edgecolor="black", lw=0.6))
         ax.text(zone.x, zone.y, str(i), ha="center", va="center", fontsize=5, clip_on=True)
@@ -75,7 +83,8 @@ def arena_figure(
     world: World, tiles: bool = False, path: list[NDArray] | None = None, title: str | None = None
 ) -> Figure:
     """The whole arena, optionally with a path: the paper's Figure A1."""
-    fig, ax = plt.subplots(figsize=(3.6, 14), layout="constrained")
+    fig = new_figure(figsize=(3.6, 14))
+    ax = fig.add_subplot()
     draw_arena(ax, world, tiles)
     if path:
         draw_path(ax, path, label="path")
@@ -96,7 +105,7 @@ def scan_figure(
 ) -> Figure:
     """A scan drawn in the arena beside its raw ranges and its 1x67 and 2x67 images (Figure 2)."""
     lidar = lidar or LidarConfig()
-    fig = plt.figure(figsize=(11, 5.5), layout="constrained")
+    fig = new_figure(figsize=(11, 5.5))
     grid = fig.add_gridspec(3, 2, width_ratios=(1, 1.6), height_ratios=(2.2, 1, 1))
     ax_map = fig.add_subplot(grid[:, 0])
     draw_arena(ax_map, world)
@@ -120,16 +129,20 @@ def scan_figure(
     return fig
 
 
-def draw_scan(ax: Axes, pose: Pose, ranges: NDArray[np.float64], lidar: LidarConfig) -> None:
-    """The robot, its heading and its scan's rays and hits, in world coordinates."""
+def scan_points(pose: Pose, ranges: NDArray[np.float64], lidar: LidarConfig) -> NDArray:
+    """Beam end points (beams, 2) in the world; beams with no return end at max range."""
     angles = pose.yaw + lidar.angles()
     shown = np.where(np.isfinite(ranges), ranges, lidar.max_range_m)
-    hx = pose.x + shown * np.cos(angles)
-    hy = pose.y + shown * np.sin(angles)
-    for i in range(0, len(angles), 4):
-        ax.plot([pose.x, hx[i]], [pose.y, hy[i]], color="tab:red", lw=0.3, alpha=0.5)
+    return np.stack([pose.x + shown * np.cos(angles), pose.y + shown * np.sin(angles)], axis=1)
+
+
+def draw_scan(ax: Axes, pose: Pose, ranges: NDArray[np.float64], lidar: LidarConfig) -> None:
+    """The robot, its heading and its scan's rays and hits, in world coordinates."""
+    ends = scan_points(pose, ranges, lidar)
+    rays = np.stack([np.broadcast_to([pose.x, pose.y], ends.shape), ends], axis=1)[::4]
+    ax.add_collection(LineCollection(rays, colors="tab:red", linewidths=0.3, alpha=0.5))
     hit = np.isfinite(ranges)
-    ax.plot(hx[hit], hy[hit], ".", color="tab:red", ms=1.5)
+    ax.plot(ends[hit, 0], ends[hit, 1], ".", color="tab:red", ms=1.5)
     ax.add_patch(Circle((pose.x, pose.y), 0.3, color="tab:blue"))
     ax.arrow(
         pose.x, pose.y, 0.6 * np.cos(pose.yaw), 0.6 * np.sin(pose.yaw), width=0.05, color="black"
@@ -143,21 +156,19 @@ def render_rgb(
     world: World, pose: Pose, ranges: NDArray[np.float64], lidar: LidarConfig, size_px: int = 400
 ) -> NDArray[np.uint8]:
     """A top-down view around the robot as an RGB array (size_px, size_px, 3)."""
-    fig = plt.figure(figsize=(4, 4), dpi=size_px / 4)
+    fig = new_figure(figsize=(4, 4), dpi=size_px / 4, layout=None)
     ax = fig.add_axes((0, 0, 1, 1))
     draw_arena(ax, world)
     draw_scan(ax, pose, ranges, lidar)
     ax.set_axis_off()
     fig.canvas.draw()
     rgb = np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()  # type: ignore[attr-defined]
-    plt.close(fig)
     return rgb
 
 
 def save_png(fig: Figure, path: str | Path, dpi: int = 150) -> Path:
-    """Write a figure as PNG and close it."""
+    """Write a figure as PNG."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=dpi)
-    plt.close(fig)
     return path

@@ -12,9 +12,9 @@ import sys
 from collections.abc import Sequence
 
 from selfnav import __version__
-from selfnav.cli import bag, collect, demo, export_images, scan, stats, world
+from selfnav.cli import animate, bag, demo, scan, world
 
-COMMANDS = (demo, world, scan, bag, collect, export_images, stats)
+COMMANDS = (demo, world, scan, bag, animate)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -131,13 +131,16 @@ class RobotConfig:
             Decision.RIGHT: (1.0, 0.5),
         }
         period = loops * loop_period_s
-        moves = {
-            Decision.parse(d): Move(
-                abs(wheel_radius_m * (left + right) / 2.0 * period),
-                wheel_radius_m * (right - left) / axle_track_m * period,
-            )
-            for d, (left, right) in speeds.items()
-        }
+        moves: dict[Decision, Move] = {}
+        for d, (left, right) in speeds.items():
+            decision = Decision.parse(d)
+            linear = wheel_radius_m * (left + right) / 2.0 * period
+            if linear < 0:
+                raise ValueError(
+                    f"RobotConfig.from_wheels: wheel speeds ({left}, {right}) for "
+                    f"{decision.name} drive backwards; moves must go forwards"
+                )
+            moves[decision] = Move(linear, wheel_radius_m * (right - left) / axle_track_m * period)
         return cls(moves=moves, loops=loops, loop_period_s=loop_period_s, **body)  # type: ignore[arg-type]
 
 

@@ -57,7 +57,10 @@ class StartZone:
 def _number(raw: Any, where: str) -> float:
     if isinstance(raw, bool) or not isinstance(raw, (int, float)):
         raise WorldError(f"{where}: expected a number, got {raw!r}")
-    value = float(raw)
+    try:
+        value = float(raw)
+    except OverflowError:  # a JSON integer beyond the float range
+        value = math.inf
     if not math.isfinite(value):
         raise WorldError(f"{where}: must be finite, got {raw!r}")
     return value
@@ -96,6 +99,18 @@ class World:
         object.__setattr__(self, "boxes", tuple(self.boxes))
         object.__setattr__(self, "start_zones", tuple(self.start_zones))
         self._validate()
+        # Plain floats everywhere, so a world typed with ints (or numpy scalars) serialises
+        # to the same canonical bytes as the equal world typed with floats.
+        object.__setattr__(self, "width", float(self.width))
+        object.__setattr__(self, "length", float(self.length))
+        object.__setattr__(
+            self, "boxes", tuple(Box(*(float(v) for v in b.as_row())) for b in self.boxes)
+        )
+        object.__setattr__(
+            self,
+            "start_zones",
+            tuple(StartZone(float(z.x), float(z.y), float(z.r)) for z in self.start_zones),
+        )
 
     # -- validation -------------------------------------------------------------
     def _validate(self) -> None:

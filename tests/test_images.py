@@ -255,3 +255,8 @@ def test_augmentation_never_wraps_around():
     image = np.full((1, 67), 199, dtype=np.uint8)
     out = augment(image, np.random.default_rng(0))
     assert out.min() >= 199 and out.max() <= 208
+
+
+def test_one_bearing_per_scan_is_required():
+    with pytest.raises(ValueError, match="one bearing per scan"):
+        scan_to_image(np.full(667, 3.0), np.array([0.0, 90.0]), rows=2)

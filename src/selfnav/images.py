@@ -99,6 +99,10 @@ def scan_to_image(
     if rows == 1:
         return bottom[..., None, :]
     bearing = np.asarray(bearing_deg, dtype=np.float64)
+    if bearing.shape != r.shape[:-1]:
+        raise ValueError(
+            f"need one bearing per scan: ranges {r.shape} but bearing_deg {bearing.shape}"
+        )
     if not np.all(np.isfinite(bearing)):
         raise ValueError("bearing_deg must be finite")
     angles = lidar.angles()[::DOWNSAMPLE_FACTOR]

@@ -188,6 +188,6 @@ class Simulator:
         if poses.ndim != 2 or poses.shape[1] != 3:
             raise ValueError(f"poses must have shape (n, 3), got {poses.shape}")
         d = np.asarray(decisions)
-        if d.shape != (len(poses),) or not np.isin(d, (1, 2, 3)).all():
+        if d.shape != (len(poses),) or d.dtype.kind not in "iu" or not np.isin(d, (1, 2, 3)).all():
             raise ValueError("decisions must be an (n,) array of 1 (STRAIGHT), 2 (LEFT), 3 (RIGHT)")
         return self._sweep(poses, self._moves[d.astype(np.intp)])

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from selfnav.cli.args import positive_int
+from selfnav.cli.args import positive_int, run_file
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -29,7 +29,7 @@ def run(args: argparse.Namespace) -> int:
     from selfnav.rollout import Trajectory
     from selfnav.world import World
 
-    source = args.run / "run.npz" if args.run.is_dir() else args.run
+    source = run_file(args.run)
     world_path = args.world or source.parent / "world.json"
     trajectory = Trajectory.load(source)
     out = animate_run(

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+from pathlib import Path
 
 
 def point(text: str) -> tuple[float, float]:
@@ -39,3 +40,8 @@ def positive_int(text: str) -> int:
     if value <= 0:
         raise argparse.ArgumentTypeError(f"expected a number > 0, got {value}")
     return value
+
+
+def run_file(path: Path) -> Path:
+    """A run given as its directory (holding ``run.npz``) or as the ``.npz`` itself."""
+    return path / "run.npz" if path.is_dir() else path

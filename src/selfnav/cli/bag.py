@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from selfnav.cli.args import finite
+from selfnav.cli.args import finite, run_file
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -63,7 +63,7 @@ def run_export(args: argparse.Namespace) -> int:
     from selfnav.rollout import Trajectory
     from selfnav.ros.bag import export_run
 
-    source = args.run / "run.npz" if args.run.is_dir() else args.run
+    source = run_file(args.run)
     if args.out.exists():
         raise ValueError(f"{args.out} exists already; choose a new bag directory")
     bag = export_run(Trajectory.load(source), args.out, args.storage)

@@ -12,9 +12,27 @@ import sys
 from collections.abc import Sequence
 
 from selfnav import __version__
-from selfnav.cli import animate, bag, demo, scan, world
+from selfnav.cli import (
+    animate,
+    bag,
+    collect,
+    demo,
+    export_images,
+    scan,
+    stats,
+    world,
+)
 
-COMMANDS = (demo, world, scan, bag, animate)
+COMMANDS = (
+    demo,
+    world,
+    scan,
+    bag,
+    collect,
+    export_images,
+    stats,
+    animate,
+)
 
 
 def build_parser() -> argparse.ArgumentParser:

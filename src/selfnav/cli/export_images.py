@@ -1,0 +1,115 @@
+"""``selfnav export-images``: records as the paper's twelve folders of PNG images.
+
+``<sector>_<decision>/`` folders (``N_STRAIGHT/`` ... ``W_RIGHT/``) of 1x67 or
+2x67 greyscale PNGs, the layout torchvision's ``ImageFolder`` and MATLAB's
+``imageDatastore`` read. ``--fill N`` tops each short folder up to N images
+with the paper's augmentation (SPEC section 4) and reports how many it made.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from selfnav.cli.args import positive_int
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "export-images",
+        help="write records as the twelve <sector>_<decision>/ folders of PNG images",
+        description="Write the good (or --label bad) records of a records directory as PNG "
+        "images in twelve <sector>_<decision>/ folders under --out; --fill N tops up short "
+        "folders to N images with the paper's augmentation.",
+    )
+    p.add_argument("data", type=Path, metavar="DATA", help="records directory")
+    p.add_argument("--image", choices=("1x67", "2x67"), default="2x67", help="image kind (2x67)")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="new or empty directory")
+    p.add_argument("--fill", type=positive_int, metavar="N", help="top short folders up to N")
+    p.add_argument("--label", choices=("good", "bad"), default="good", help="records to export")
+    p.add_argument(
+        "--downsampling", choices=("stride", "min"), default="stride", help="67 of 667 beams"
+    )
+    p.add_argument("--seed", type=int, default=0, help="augmentation seed (0)")
+    p.set_defaults(func=run)
+
+
+def _save(folder: Path, name: str, image: np.ndarray) -> None:
+    from PIL import Image
+
+    Image.fromarray(np.ascontiguousarray(image, dtype=np.uint8)).save(folder / name)
+
+
+def run(args: argparse.Namespace) -> int:
+    import pyarrow.compute as pc
+
+    from selfnav import records
+    from selfnav.images import augment, image_width, scan_to_image
+
+    out: Path = args.out
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+        raise ValueError(f"{out}: exists and is not an empty directory")
+    rows = 1 if args.image == "1x67" else 2
+    shards = records.list_shards(args.data)
+    if not shards:
+        raise ValueError(f"{args.data}: no record shards")
+    folders = {name: out / name for name in records.FOLDERS}
+    for folder in folders.values():
+        folder.mkdir(parents=True, exist_ok=True)
+    counts = dict.fromkeys(records.FOLDERS, 0)
+    columns = ["ranges", "bearing_deg", "goal_bearing_deg", "sector", "decision", "label"]
+    for path in shards:
+        table = records.read_shard(path, columns)
+        table = table.filter(pc.equal(table.column("label"), args.label))
+        if table.num_rows == 0:
+            continue
+        ranges = records.ranges_array(table)
+        bearing = table.column("bearing_deg").to_numpy()
+        goal = table.column("goal_bearing_deg").to_numpy()
+        names = records.folder_names(table)
+        images = np.empty((table.num_rows, rows, image_width(ranges.shape[1])), dtype=np.uint8)
+        for g in np.unique(goal):
+            sel = goal == g
+            images[sel] = scan_to_image(
+                ranges[sel], bearing[sel], float(g), rows=rows, downsampling=args.downsampling
+            )
+        stem = path.name[: -len(records.SHARD_SUFFIX)]
+        for i in range(table.num_rows):
+            _save(folders[names[i]], f"{stem}-{i:07d}.png", images[i])
+            counts[names[i]] += 1
+    report: dict[str, dict[str, int]] = {
+        name: {"images": n, "augmented": 0} for name, n in counts.items()
+    }
+    if args.fill:
+        rng = np.random.default_rng(args.seed)
+        for name, n in counts.items():
+            if n >= args.fill:
+                continue
+            if n == 0:
+                print(f"export-images: {name} is empty, nothing to augment", file=sys.stderr)
+                continue
+            sources = _load(sorted(folders[name].glob("*.png")))
+            extra = args.fill - n
+            picks = rng.integers(0, n, size=extra)
+            made = augment(sources[picks], rng)
+            for j in range(extra):
+                _save(folders[name], f"aug-{j:07d}.png", made[j])
+            report[name] = {"images": args.fill, "augmented": extra}
+    (out / "export.json").write_text(
+        json.dumps({"data": str(args.data), "image": args.image, "folders": report}, indent=1)
+        + "\n"
+    )
+    total = sum(f["images"] for f in report.values())
+    made_total = sum(f["augmented"] for f in report.values())
+    print(json.dumps({"out": str(out), "images": total, "augmented": made_total, **report}))
+    return 0
+
+
+def _load(paths: list[Path]) -> np.ndarray:
+    from PIL import Image
+
+    return np.stack([np.asarray(Image.open(p).convert("L")) for p in paths])

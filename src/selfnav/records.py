@@ -1,0 +1,399 @@
+"""Decision records on disk: Parquet shards of the ``selfnav-records/1`` format.
+
+A record is one decision taken at one pose: the raw scan there, the pose, the
+compass bearing and its sector, the move, whether it was good, where it came
+from, and the world and seed that produced it (SPEC section 5). Records are
+stored column-wise in Parquet shards under one directory so that millions of
+them stay fast to read, and a directory is an ordinary Parquet dataset::
+
+    pyarrow.dataset.dataset(DIR, format="parquet")
+
+The columns (:data:`SCHEMA`; every one required):
+
+==================  =========================  ========================================
+``ranges``          fixed_size_list<float32>   the 667 raw ranges at the pose, REP 117
+                    [667]                      (``+inf`` nothing in range)
+``x``, ``y``        float64                    decision point, metres (REP 103 world)
+``yaw``             float64                    radians, counter-clockwise from east
+``bearing_deg``     float64                    compass bearing there, clockwise from north
+``goal_bearing_deg`` float64                   the goal bearing the record was made for
+``sector``          string                     ``N``/``E``/``S``/``W`` of the heading offset
+``decision``        string                     ``STRAIGHT``/``LEFT``/``RIGHT``
+``label``           string                     ``good``/``bad``
+``source``          string                     ``unsupervised``/``expert``/``human``/``policy``
+``world_id``        string                     :attr:`selfnav.world.World.world_id`
+``seed``            int64                      the seed of the job that made it
+``episode``         int64                      run (between resets) it belongs to
+``step``            int64                      decision point within that run, from 0
+``format``          string                     ``selfnav-records/1``
+==================  =========================  ========================================
+
+Shards are written atomically (a hidden temporary file, then a rename), so a
+killed writer leaves only whole shards. Files whose names start with ``.`` or
+``_`` are not shards: pyarrow skips them, and the directory's manifest
+(``_manifest.json``: world, format, mode, seed and target of the job that wrote
+it) lives there. Readers here validate every shard and name the file at fault.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Iterator, Mapping
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+import pyarrow.parquet as pq
+
+#: Format version of the records, stored in every row and in each shard's schema metadata.
+FORMAT = "selfnav-records/1"
+#: Beams per scan (the Hokuyo URG-04LX as the paper simulated it).
+BEAMS = 667
+SECTORS = ("N", "E", "S", "W")
+DECISIONS = ("STRAIGHT", "LEFT", "RIGHT")
+LABELS = ("good", "bad")
+SOURCES = ("unsupervised", "expert", "human", "policy")
+#: The twelve folders of SPEC section 6, in a fixed order: ``<sector>_<decision>``.
+FOLDERS = tuple(f"{s}_{d}" for s in SECTORS for d in DECISIONS)
+
+#: Schema metadata keys.
+FORMAT_KEY = b"selfnav.format"
+STATS_KEY = b"selfnav.stats"
+#: Name of the manifest file inside a records directory.
+MANIFEST_NAME = "_manifest.json"
+SHARD_SUFFIX = ".parquet"
+
+SCHEMA = pa.schema(
+    [
+        pa.field("ranges", pa.list_(pa.float32(), BEAMS), nullable=False),
+        pa.field("x", pa.float64(), nullable=False),
+        pa.field("y", pa.float64(), nullable=False),
+        pa.field("yaw", pa.float64(), nullable=False),
+        pa.field("bearing_deg", pa.float64(), nullable=False),
+        pa.field("goal_bearing_deg", pa.float64(), nullable=False),
+        pa.field("sector", pa.string(), nullable=False),
+        pa.field("decision", pa.string(), nullable=False),
+        pa.field("label", pa.string(), nullable=False),
+        pa.field("source", pa.string(), nullable=False),
+        pa.field("world_id", pa.string(), nullable=False),
+        pa.field("seed", pa.int64(), nullable=False),
+        pa.field("episode", pa.int64(), nullable=False),
+        pa.field("step", pa.int64(), nullable=False),
+        pa.field("format", pa.string(), nullable=False),
+    ],
+    metadata={FORMAT_KEY: FORMAT.encode()},
+)
+COLUMNS = tuple(SCHEMA.names)
+_STRING_COLUMNS = [f.name for f in SCHEMA if pa.types.is_string(f.type)]
+_SCALAR_COLUMNS = [name for name in COLUMNS if name != "ranges"]
+
+_CATEGORIES = {"sector": SECTORS, "decision": DECISIONS, "label": LABELS, "source": SOURCES}
+
+
+def _same_columns(schema: pa.Schema) -> bool:
+    """Names and types as :data:`SCHEMA` (nullability and metadata aside)."""
+    return schema.names == SCHEMA.names and all(
+        schema.field(f.name).type.equals(f.type) for f in SCHEMA
+    )
+
+
+class RecordError(ValueError):
+    """Records that are malformed, or a shard that cannot be read; the message names it."""
+
+
+# -- building tables -----------------------------------------------------------
+def _as_strings(name: str, values: Any, n: int) -> pa.Array:
+    if isinstance(values, str):
+        values = [values] * n
+    arr = pa.array(np.asarray(values, dtype=object) if not isinstance(values, pa.Array) else values)
+    if not pa.types.is_string(arr.type):
+        arr = arr.cast(pa.string())
+    if len(arr) != n:
+        raise RecordError(f"column {name!r}: expected {n} values, got {len(arr)}")
+    allowed = _CATEGORIES.get(name)
+    if allowed is not None:
+        bad = set(pc.unique(arr).to_pylist()) - set(allowed)
+        if bad:
+            raise RecordError(f"column {name!r}: unknown value(s) {sorted(map(str, bad))}")
+    return arr
+
+
+def make_table(columns: Mapping[str, Any]) -> pa.Table:
+    """Build and validate a records table from columns (numpy arrays, lists or scalars).
+
+    ``ranges`` is an (n, 667) array; string columns may be a single string that
+    applies to every row; ``format`` may be left out. Raises :class:`RecordError`
+    naming the first column at fault.
+    """
+    unknown = set(columns) - set(COLUMNS)
+    if unknown:
+        raise RecordError(f"unknown column(s) {sorted(unknown)}; expected {list(COLUMNS)}")
+    missing = [c for c in COLUMNS if c not in columns and c != "format"]
+    if missing:
+        raise RecordError(f"missing column(s) {missing}")
+    ranges = np.asarray(columns["ranges"], dtype=np.float32)
+    if ranges.ndim != 2 or ranges.shape[1] != BEAMS:
+        raise RecordError(f"column 'ranges': expected shape (n, {BEAMS}), got {ranges.shape}")
+    n = ranges.shape[0]
+    arrays: list[pa.Array] = [
+        pa.FixedSizeListArray.from_arrays(pa.array(ranges.reshape(-1)), BEAMS)
+    ]
+    for name in COLUMNS[1:]:
+        kind = SCHEMA.field(name).type
+        if name == "format":
+            values = columns.get("format", FORMAT)
+            arr = _as_strings(name, values, n)
+            if set(arr.to_pylist()) - {FORMAT}:
+                raise RecordError(f"column 'format': only {FORMAT!r} can be written")
+            arrays.append(arr)
+        elif pa.types.is_string(kind):
+            arrays.append(_as_strings(name, columns[name], n))
+        else:
+            dtype = np.float64 if pa.types.is_floating(kind) else np.int64
+            values = np.asarray(columns[name])
+            if values.ndim == 0:
+                values = np.full(n, values)
+            if values.shape != (n,):
+                raise RecordError(f"column {name!r}: expected {n} values, got shape {values.shape}")
+            if dtype is np.int64 and values.dtype.kind not in "iu":
+                raise RecordError(f"column {name!r}: expected integers, got {values.dtype}")
+            values = values.astype(dtype)
+            if dtype is np.float64 and not np.isfinite(values).all():
+                raise RecordError(f"column {name!r}: values must be finite")
+            arrays.append(pa.array(values, type=kind))
+    return pa.Table.from_arrays(arrays, schema=SCHEMA)
+
+
+# -- writing -------------------------------------------------------------------
+def write_shard(
+    directory: str | os.PathLike,
+    table_or_columns: pa.Table | Mapping[str, Any],
+    name: str,
+    stats: Mapping[str, Any] | None = None,
+    compression: str = "zstd",
+) -> Path:
+    """Write one shard ``DIRECTORY/NAME.parquet`` atomically; returns its path.
+
+    Args:
+        directory: the records directory (created if missing).
+        table_or_columns: a table with :data:`SCHEMA`, or columns for :func:`make_table`.
+        name: shard name without suffix; letters, digits, ``-`` and ``_``, not starting
+            with ``.`` or ``_`` (pyarrow would skip it).
+        stats: small JSON-able facts about how the shard was made (decisions driven,
+            dead ends...), kept in its schema metadata for ``selfnav stats``.
+        compression: Parquet codec.
+    """
+    if not name or name[0] in "._" or not all(c.isalnum() or c in "-_" for c in name):
+        raise RecordError(f"bad shard name {name!r}")
+    table = (
+        table_or_columns if isinstance(table_or_columns, pa.Table) else make_table(table_or_columns)
+    )
+    if not _same_columns(table.schema):
+        raise RecordError(f"shard {name!r}: table does not have the {FORMAT} columns")
+    if table.schema.metadata and table.schema.metadata.get(FORMAT_KEY, FORMAT.encode()) != (
+        FORMAT.encode()
+    ):
+        raise RecordError(f"shard {name!r}: table is not in the {FORMAT} format")
+    try:
+        table = pa.Table.from_arrays(table.columns, schema=SCHEMA)
+    except pa.ArrowInvalid as exc:
+        raise RecordError(f"shard {name!r}: {exc}") from None
+    metadata = dict(SCHEMA.metadata)
+    if stats is not None:
+        metadata[STATS_KEY] = json.dumps(dict(stats), sort_keys=True).encode()
+    table = table.replace_schema_metadata(metadata)
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    final = directory / f"{name}{SHARD_SUFFIX}"
+    tmp = directory / f".{name}{SHARD_SUFFIX}.tmp-{os.getpid()}"
+    try:
+        with open(tmp, "wb") as handle:
+            pq.write_table(
+                table,
+                handle,
+                compression=compression,
+                compression_level=1 if compression == "zstd" else None,
+                # Floats gain nothing from dictionaries; split bytes compress scans ~25 % better.
+                use_dictionary=_STRING_COLUMNS,
+                use_byte_stream_split=["ranges.list.element"],
+                write_statistics=_SCALAR_COLUMNS,
+            )
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(tmp, final)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return final
+
+
+def remove_partial_files(directory: str | os.PathLike) -> int:
+    """Delete temporary files a killed writer left behind; returns how many."""
+    count = 0
+    for path in Path(directory).glob(f".*{SHARD_SUFFIX}.tmp-*"):
+        path.unlink(missing_ok=True)
+        count += 1
+    return count
+
+
+# -- reading -------------------------------------------------------------------
+def list_shards(directory: str | os.PathLike) -> list[Path]:
+    """Shard files in a records directory, sorted by name (pyarrow's hidden files excluded)."""
+    directory = Path(directory)
+    if not directory.is_dir():
+        raise RecordError(f"{directory}: not a records directory (it does not exist)")
+    return sorted(
+        p
+        for p in directory.iterdir()
+        if p.name.endswith(SHARD_SUFFIX) and p.name[0] not in "._" and p.is_file()
+    )
+
+
+def _open(path: Path) -> pq.ParquetFile:
+    try:
+        handle = pq.ParquetFile(path)
+    except (pa.ArrowException, OSError) as exc:
+        raise RecordError(f"{path}: corrupted or truncated Parquet shard ({exc})") from None
+    schema = handle.schema_arrow
+    found = (schema.metadata or {}).get(FORMAT_KEY)
+    if found != FORMAT.encode():
+        what = found.decode(errors="replace") if found else "none"
+        raise RecordError(f"{path}: format {what!r}, expected {FORMAT!r}")
+    if not _same_columns(schema):
+        raise RecordError(f"{path}: columns do not match the {FORMAT} schema")
+    return handle
+
+
+def shard_stats(path: str | os.PathLike) -> dict[str, Any]:
+    """The ``stats`` a shard was written with (empty if none)."""
+    raw = (_open(Path(path)).schema_arrow.metadata or {}).get(STATS_KEY)
+    return json.loads(raw) if raw else {}
+
+
+def read_shard(path: str | os.PathLike, columns: list[str] | None = None) -> pa.Table:
+    """Read and validate one shard; :class:`RecordError` names the file if it is damaged."""
+    path = Path(path)
+    if columns is not None:
+        unknown = set(columns) - set(COLUMNS)
+        if unknown:
+            raise RecordError(f"unknown column(s) {sorted(unknown)}; expected {list(COLUMNS)}")
+    handle = _open(path)
+    try:
+        table = handle.read(columns=columns)
+    except (pa.ArrowException, OSError) as exc:
+        raise RecordError(f"{path}: corrupted Parquet shard ({exc})") from None
+    if table.num_rows != handle.metadata.num_rows:
+        raise RecordError(
+            f"{path}: truncated shard ({table.num_rows} of {handle.metadata.num_rows})"
+        )
+    return table
+
+
+def iter_shards(
+    directory: str | os.PathLike, columns: list[str] | None = None
+) -> Iterator[tuple[Path, pa.Table]]:
+    """Each shard's path and table in name order: bounded memory for big directories."""
+    for path in list_shards(directory):
+        yield path, read_shard(path, columns)
+
+
+def read_records(directory: str | os.PathLike, columns: list[str] | None = None) -> pa.Table:
+    """Every record in a directory, shards in name order, rows in the order written.
+
+    Every shard is validated first; a damaged one raises :class:`RecordError`
+    naming it (the others stay readable one by one with :func:`read_shard`).
+    """
+    tables = [table for _, table in iter_shards(directory, columns)]
+    if not tables:
+        empty = SCHEMA if columns is None else pa.schema([SCHEMA.field(c) for c in columns])
+        return empty.empty_table()
+    return pa.concat_tables(tables)
+
+
+def check_shards(directory: str | os.PathLike) -> dict[Path, str | None]:
+    """Each shard and the problem with it (``None`` when it reads back whole)."""
+    report: dict[Path, str | None] = {}
+    for path in list_shards(directory):
+        try:
+            read_shard(path)
+            report[path] = None
+        except RecordError as exc:
+            report[path] = str(exc)
+    return report
+
+
+def ranges_array(table: pa.Table) -> np.ndarray:
+    """The ``ranges`` column as a float32 (n, 667) numpy array."""
+    column = table.column("ranges").combine_chunks()
+    return column.flatten().to_numpy(zero_copy_only=False).reshape(-1, BEAMS)
+
+
+def folder_names(table: pa.Table) -> np.ndarray:
+    """``<sector>_<decision>`` of each row, the folder it exports to."""
+    sector = np.asarray(table.column("sector").to_pylist(), dtype=object)
+    decision = np.asarray(table.column("decision").to_pylist(), dtype=object)
+    return sector + "_" + decision
+
+
+# -- manifest ------------------------------------------------------------------
+@dataclass(frozen=True)
+class Manifest:
+    """What a records directory holds: the job that wrote it.
+
+    Attributes:
+        world_id: :attr:`selfnav.world.World.world_id` of the world collected in.
+        mode: ``unsupervised`` or ``expert``.
+        seed: the job's seed; chunk ``i`` uses ``SeedSequence(seed).spawn`` child ``i``.
+        good: target number of good records in the directory.
+        chunk_good: good records per chunk (one shard per chunk).
+        options: everything else that changes the records (horizon, depth, ...).
+        format: the records' format version.
+    """
+
+    world_id: str
+    mode: str
+    seed: int
+    good: int
+    chunk_good: int
+    options: dict[str, Any] = field(default_factory=dict)
+    format: str = FORMAT
+
+    def to_json(self) -> str:
+        """Canonical JSON text."""
+        return json.dumps(asdict(self), indent=1, sort_keys=True) + "\n"
+
+    def mismatches(self, other: Manifest) -> list[str]:
+        """Fields on which two manifests differ, as ``name: this != other`` lines."""
+        mine, theirs = asdict(self), asdict(other)
+        return [f"{k}: {mine[k]!r} != {theirs[k]!r}" for k in mine if mine[k] != theirs[k]]
+
+
+def write_manifest(directory: str | os.PathLike, manifest: Manifest) -> Path:
+    """Write ``_manifest.json`` atomically."""
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    path = directory / MANIFEST_NAME
+    tmp = directory / f".{MANIFEST_NAME}.tmp-{os.getpid()}"
+    tmp.write_text(manifest.to_json())
+    os.replace(tmp, path)
+    return path
+
+
+def read_manifest(directory: str | os.PathLike) -> Manifest | None:
+    """The directory's manifest, ``None`` if it has none; a clear error if it is damaged."""
+    path = Path(directory) / MANIFEST_NAME
+    if not path.exists():
+        return None
+    try:
+        data = json.loads(path.read_text())
+        if data.get("format") != FORMAT:
+            raise RecordError(
+                f"{path}: records format {data.get('format')!r}, this selfnav reads {FORMAT!r}"
+            )
+        return Manifest(**data)
+    except (json.JSONDecodeError, TypeError, AttributeError) as exc:
+        raise RecordError(f"{path}: not a selfnav manifest ({exc})") from None

@@ -74,3 +74,17 @@ def test_reset_inside_a_box_is_refused_for_the_rectangle_too():
     assert selfnav.RobotConfig(bumper="rectangle").bumper_extent_m == pytest.approx(
         math.hypot(0.6, 0.6) / 2
     )
+
+
+def test_rectangle_kernels_accept_read_only_obstacle_arrays():
+    # Arrays from Ray's object store are read-only; the kernels must still type-check.
+    from selfnav.collision import rectangle_clearance
+
+    o = World.generate(seed=0).obstacles
+    frozen = [a.copy() for a in (o.polygons, o.centres, o.radii)]
+    for a in frozen:
+        a.setflags(write=False)
+    args = (10.0, 2.0, 1.0, 0.3, 0.2)
+    assert rectangle_clearance(*args, *frozen) == rectangle_clearance(
+        *args, o.polygons, o.centres, o.radii
+    )

@@ -207,40 +207,48 @@ def _rectangle(x, y, yaw, half_length, half_width):  # pragma: no cover - compil
 
 
 @njit(cache=True)
-def _separated(p, q):  # pragma: no cover - compiled
-    """Separating-axis test for two convex quadrilaterals: True when they do not overlap."""
-    for poly in (p, q):
-        for e in range(4):
-            ax = poly[(e + 1) % 4, 1] - poly[e, 1]
-            ay = poly[e, 0] - poly[(e + 1) % 4, 0]
-            lo1 = hi1 = p[0, 0] * ax + p[0, 1] * ay
-            lo2 = hi2 = q[0, 0] * ax + q[0, 1] * ay
-            for v in range(1, 4):
-                d1 = p[v, 0] * ax + p[v, 1] * ay
-                d2 = q[v, 0] * ax + q[v, 1] * ay
-                lo1, hi1 = min(lo1, d1), max(hi1, d1)
-                lo2, hi2 = min(lo2, d2), max(hi2, d2)
-            if hi1 < lo2 or hi2 < lo1:
-                return True
+def _separated_along_edges_of(poly, p, q):  # pragma: no cover - compiled
+    """Whether an edge normal of ``poly`` separates quadrilaterals ``p`` and ``q``."""
+    for e in range(4):
+        ax = poly[(e + 1) % 4, 1] - poly[e, 1]
+        ay = poly[e, 0] - poly[(e + 1) % 4, 0]
+        lo1 = hi1 = p[0, 0] * ax + p[0, 1] * ay
+        lo2 = hi2 = q[0, 0] * ax + q[0, 1] * ay
+        for v in range(1, 4):
+            d1 = p[v, 0] * ax + p[v, 1] * ay
+            d2 = q[v, 0] * ax + q[v, 1] * ay
+            lo1, hi1 = min(lo1, d1), max(hi1, d1)
+            lo2, hi2 = min(lo2, d2), max(hi2, d2)
+        if hi1 < lo2 or hi2 < lo1:
+            return True
     return False
 
 
 @njit(cache=True)
-def polygon_gap(p, q):  # pragma: no cover - compiled
-    """Distance between two convex quadrilaterals; 0 when they overlap."""
-    if not _separated(p, q):
-        return 0.0
+def _vertex_edge_gap(a, b):  # pragma: no cover - compiled
+    """Smallest distance from a vertex of ``a`` to an edge of ``b``."""
     best = _INF
-    for a, b in ((p, q), (q, p)):
-        for v in range(4):
-            for e in range(4):
-                best = min(
-                    best,
-                    _point_segment_distance(
-                        a[v, 0], a[v, 1], b[e, 0], b[e, 1], b[(e + 1) % 4, 0], b[(e + 1) % 4, 1]
-                    ),
-                )
+    for v in range(4):
+        for e in range(4):
+            best = min(
+                best,
+                _point_segment_distance(
+                    a[v, 0], a[v, 1], b[e, 0], b[e, 1], b[(e + 1) % 4, 0], b[(e + 1) % 4, 1]
+                ),
+            )
     return best
+
+
+@njit(cache=True)
+def polygon_gap(p, q):  # pragma: no cover - compiled
+    """Distance between two convex quadrilaterals; 0 when they overlap.
+
+    Written without tuples of the two arrays, so read-only inputs (e.g. from Ray's
+    object store) type-check alongside writable ones.
+    """
+    if not (_separated_along_edges_of(p, p, q) or _separated_along_edges_of(q, p, q)):
+        return 0.0
+    return min(_vertex_edge_gap(p, q), _vertex_edge_gap(q, p))
 
 
 @njit(cache=True)

@@ -37,7 +37,14 @@ def test_bad_output_names_and_runs_without_scans_are_refused(tmp_path):
     run = drive(Simulator(world, seed=0), GreedyController(), 3)
     with pytest.raises(ValueError, match=r"\.gif or an \.mp4"):
         animate_run(run, world, tmp_path / "a.avi")
-    bare = type(run)(run.starts, run.ends, run.decisions, run.bearings_deg, run.collided,
-                     run.reached_goal, run.path_length_m)
+    bare = type(run)(
+        run.starts,
+        run.ends,
+        run.decisions,
+        run.bearings_deg,
+        run.collided,
+        run.reached_goal,
+        run.path_length_m,
+    )
     with pytest.raises(ValueError, match="without scans"):
         animate_run(bare, world, tmp_path / "a.gif")

@@ -30,10 +30,12 @@ def test_exported_bag_reads_back_with_rosbags_and_keeps_inf_and_nan(run, tmp_pat
     bag = export_run(run, tmp_path / "bag", storage)
     with AnyReader([bag], default_typestore=TYPES) as reader:
         topics = {c.topic: c.msgcount for c in reader.connections}
-        scans = [reader.deserialize(raw, c.msgtype).ranges
-                 for c, _, raw in reader.messages() if c.topic == "/scan"]
-    assert topics == {"/scan": 40, "/imu": 40, "/pose": 40, "/cmd_vel": 80,
-                      "/selfnav/decision": 40}
+        scans = [
+            reader.deserialize(raw, c.msgtype).ranges
+            for c, _, raw in reader.messages()
+            if c.topic == "/scan"
+        ]
+    assert topics == {"/scan": 40, "/imu": 40, "/pose": 40, "/cmd_vel": 80, "/selfnav/decision": 40}
     scans = np.array(scans)
     assert np.isnan(scans).any() and np.isposinf(scans).any()
     np.testing.assert_array_equal(scans, run.scans)  # NaN == NaN here
@@ -44,8 +46,9 @@ def test_exported_mcap_reads_with_the_mcap_package(run, tmp_path):
     (path,) = bag.glob("*.mcap")
     with path.open("rb") as handle:
         summary = make_reader(handle).get_summary()
-    counts = {summary.channels[k].topic: v
-              for k, v in summary.statistics.channel_message_counts.items()}
+    counts = {
+        summary.channels[k].topic: v for k, v in summary.statistics.channel_message_counts.items()
+    }
     assert counts["/scan"] == 40 and counts["/cmd_vel"] == 80
     assert {s.name for s in summary.schemas.values()} >= {"sensor_msgs/msg/LaserScan"}
 
@@ -57,7 +60,8 @@ def test_import_turns_driven_moves_into_human_records(run, tmp_path):
     assert table.num_rows == 40
     assert set(table.column("source").to_pylist()) == {"human"}
     assert table.column("decision").to_pylist() == [
-        ["STRAIGHT", "LEFT", "RIGHT"][d - 1] for d in run.decisions]
+        ["STRAIGHT", "LEFT", "RIGHT"][d - 1] for d in run.decisions
+    ]
     np.testing.assert_allclose(table.column("x").to_numpy(), run.starts[:, 0])
     ranges = np.array(table.column("ranges").to_pylist(), dtype=np.float32)
     np.testing.assert_array_equal(ranges, run.scans)
@@ -83,8 +87,9 @@ def test_a_bag_without_the_needed_topics_is_refused_by_name(tmp_path):
 
 
 def test_laserscans_of_varying_geometry_are_refused(tmp_path):
-    bag = _bag(tmp_path / "bag", [laserscan(np.ones(5), -0.1, 0.05),
-                                  laserscan(np.ones(7), -0.15, 0.05)])
+    bag = _bag(
+        tmp_path / "bag", [laserscan(np.ones(5), -0.1, 0.05), laserscan(np.ones(7), -0.15, 0.05)]
+    )
     with pytest.raises(BagError, match="geometry changes"):
         read_driven(bag)
 

@@ -51,8 +51,9 @@ def test_beams_outside_the_lidars_view_are_invalid():
         ([1.0] * 10, math.nan, 0.01, 1.0, "not finite"),
     ],
 )
-def test_inconsistent_scans_are_refused_with_the_reason(ranges, angle_min, increment,
-                                                       angle_max, problem):
+def test_inconsistent_scans_are_refused_with_the_reason(
+    ranges, angle_min, increment, angle_max, problem
+):
     msg = laserscan(ranges, angle_min, increment, angle_max=angle_max)
     with pytest.raises(ScanError, match=problem):
         scan_geometry(msg)
@@ -80,8 +81,9 @@ def test_a_real_urg_layout_and_the_simulated_scan_give_the_same_decisions():
         bearing = (90 - math.degrees(pose[2])) % 360
         simulated = sim.scan_many(pose[None])[0]
         inc = (URG_ANGLE_MAX - URG_ANGLE_MIN) / (URG_BEAMS - 1)
-        real = laserscan_to_ranges(laserscan(_urg_scan(world, pose), URG_ANGLE_MIN, inc,
-                                             angle_max=URG_ANGLE_MAX))
+        real = laserscan_to_ranges(
+            laserscan(_urg_scan(world, pose), URG_ANGLE_MIN, inc, angle_max=URG_ANGLE_MAX)
+        )
         same += controller.decide(simulated, bearing) == controller.decide(real, bearing)
     assert same == scenes
 

@@ -4,6 +4,7 @@ The public API in one place; see the README for a tour.
 """
 
 from selfnav.compass import CompassConfig
+from selfnav.controllers.registry import load_controller
 from selfnav.decision import Decision
 from selfnav.frames import Pose, Sector, heading_offset_deg, sector_of, yaw_to_bearing_deg
 from selfnav.images import augment, downsample, scan_to_image
@@ -35,6 +36,7 @@ __all__ = [
     "augment",
     "downsample",
     "heading_offset_deg",
+    "load_controller",
     "scan_to_image",
     "sector_of",
     "yaw_to_bearing_deg",

@@ -7,6 +7,7 @@ never through pyplot, so they draw without a screen and leave a user's backend a
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 from matplotlib.axes import Axes
@@ -26,7 +27,9 @@ BOX_COLOUR = "#8b5a2b"
 
 
 def new_figure(
-    figsize: tuple[float, float], dpi: float = 100.0, layout: str | None = "constrained"
+    figsize: tuple[float, float],
+    dpi: float = 100.0,
+    layout: Literal["constrained"] | None = "constrained",
 ) -> Figure:
     """A figure on its own Agg canvas, outside pyplot's global state."""
     fig = Figure(figsize=figsize, dpi=dpi, layout=layout)
@@ -140,7 +143,7 @@ def draw_scan(ax: Axes, pose: Pose, ranges: NDArray[np.float64], lidar: LidarCon
     """The robot, its heading and its scan's rays and hits, in world coordinates."""
     ends = scan_points(pose, ranges, lidar)
     rays = np.stack([np.broadcast_to([pose.x, pose.y], ends.shape), ends], axis=1)[::4]
-    ax.add_collection(LineCollection(rays, colors="tab:red", linewidths=0.3, alpha=0.5))
+    ax.add_collection(LineCollection(list(rays), colors="tab:red", linewidths=0.3, alpha=0.5))
     hit = np.isfinite(ranges)
     ax.plot(ends[hit, 0], ends[hit, 1], ".", color="tab:red", ms=1.5)
     ax.add_patch(Circle((pose.x, pose.y), 0.3, color="tab:blue"))

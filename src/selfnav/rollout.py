@@ -58,7 +58,7 @@ class Trajectory:
         np.savez_compressed(
             tmp,
             format=np.array(RUN_FORMAT),
-            **{f.name: np.asarray(getattr(self, f.name)) for f in fields(self)},
+            **{f.name: np.asarray(getattr(self, f.name)) for f in fields(self)},  # type: ignore[arg-type]
         )
         tmp.replace(path)
         return path

@@ -17,9 +17,14 @@ from selfnav.cli import (
     bag,
     collect,
     demo,
+    evaluate,
+    export,
     export_images,
+    reproduce,
     scan,
     stats,
+    train,
+    window,
     world,
 )
 
@@ -32,6 +37,11 @@ COMMANDS = (
     export_images,
     stats,
     animate,
+    train,
+    evaluate,
+    export,
+    window,
+    reproduce,
 )
 
 

@@ -9,7 +9,7 @@ id truncates after 1,000 decisions.
 
 from __future__ import annotations
 
-from typing import Any, ClassVar, Literal
+from typing import Any, Literal
 
 import gymnasium as gym
 import numpy as np
@@ -47,7 +47,7 @@ class ArenaEnv(gym.Env):
         render_mode: None or ``"rgb_array"`` (a top-down picture around the robot).
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 4}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 4}  # noqa: RUF012 (gymnasium's API)
 
     def __init__(
         self,

@@ -216,7 +216,7 @@ def read_driven(
         pose = (math.nan, math.nan, math.nan)
         moving = False
         for conn, t_ns, raw in reader.messages(connections=wanted):
-            msg = reader.deserialize(raw, conn.msgtype)
+            msg: Any = reader.deserialize(raw, conn.msgtype)
             if conn.topic == scan_topic:
                 try:
                     geometry = scan_geometry(msg)

@@ -6,7 +6,10 @@ Subscribes ``scan`` (sensor_msgs/LaserScan), ``imu`` (sensor_msgs/Imu) or
 ``cmd_vel`` (geometry_msgs/Twist) at ``rate_hz``. rclpy comes from the user's
 ROS 2 install (source its setup script first); nothing else imports this module.
 
-    selfnav-ros --ros-args -p controller:=path/to/model -p goal_bearing_deg:=0.0
+    selfnav-ros --ros-args -p controller:=model.onnx -p goal_bearing_deg:=0.0
+
+``controller`` is anything ``selfnav.load_controller`` takes (default ``greedy``); an
+exported ``.onnx`` model needs only numpy and onnxruntime on the robot.
 """
 
 from __future__ import annotations
@@ -37,7 +40,7 @@ def main(argv: list[str] | None = None) -> int:  # pragma: no cover - needs a RO
         )
         return 2
 
-    from selfnav.controllers import GreedyController
+    from selfnav.controllers.registry import load_controller
     from selfnav.ros.navigator import Navigator, NavigatorConfig
 
     class SelfnavNode(Node):  # type: ignore[misc]
@@ -53,12 +56,7 @@ def main(argv: list[str] | None = None) -> int:  # pragma: no cover - needs a RO
                 goal_point=goal,
                 goal_tolerance_m=p("goal_tolerance_m", 0.5).value,
             )
-            if controller_name == "greedy":
-                controller = GreedyController()
-            else:
-                from selfnav import load_controller  # type: ignore[attr-defined]
-
-                controller = load_controller(controller_name)
+            controller = load_controller(controller_name)
             self.nav = Navigator(controller, config, log=self.get_logger().info)
             self.pub = self.create_publisher(Twist, "cmd_vel", 10)
             self.create_subscription(LaserScan, "scan", self._scan, 10)

@@ -1,0 +1,84 @@
+"""``selfnav evaluate``: the paper's protocol for one controller (SPEC section 9).
+
+Writes ``metrics.json`` (direction, north time and collision avoidance as
+``{"mean", "std"}`` fractions, per-seed figures, goal arrivals, resets; unseen
+worlds if asked), ``trajectories.png`` (the paper's Figure 6) and
+``trajectories.npz``, and prints a table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+from selfnav.cli.args import finite, positive_int
+
+
+def _non_negative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {value}")
+    return value
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "evaluate",
+        help="run the paper's evaluation protocol for a controller",
+        description="Start at the initial zone, make --decisions moves with resets on collision "
+        "or at the goal end, for each seed; CONTROLLER is a model directory or one of expert, "
+        "greedy, potential-field, random, vfh.",
+    )
+    p.add_argument("controller", metavar="CONTROLLER", help="model directory or controller name")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory")
+    p.add_argument("--output-bias", type=finite, metavar="X", help="CNN output bias x (0..0.25)")
+    p.add_argument("--decisions", type=positive_int, default=9999, help="moves per run (9999)")
+    p.add_argument("--seeds", type=positive_int, default=5, help="runs, seeds 0..N-1 (5)")
+    p.add_argument("--world", type=Path, metavar="W.json", help="world (default arena seed 0)")
+    p.add_argument("--world-seed", type=int, default=0, help="default arena's seed (0)")
+    p.add_argument(
+        "--unseen-worlds",
+        type=_non_negative_int,
+        default=0,
+        metavar="K",
+        help="also on K new worlds",
+    )
+    p.add_argument("--goal-bearing", type=finite, default=0.0, help="goal bearing, degrees (0)")
+    p.add_argument(
+        "--workers", type=positive_int, help="worker processes (default: min(runs, CPUs))"
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from selfnav.evaluation import evaluate, save_evaluation
+    from selfnav.world import World
+
+    options = {}
+    if args.output_bias is not None:
+        if args.output_bias < 0:
+            raise ValueError(f"--output-bias must be >= 0, got {args.output_bias:g}")
+        options["output_bias"] = args.output_bias
+    world = World.load(args.world) if args.world else World.generate(seed=args.world_seed)
+    runs = args.seeds * (1 + args.unseen_worlds)
+    workers = args.workers or max(1, min(runs, os.cpu_count() or 1))
+    evaluation = evaluate(
+        args.controller,
+        world,
+        seeds=args.seeds,
+        decisions=args.decisions,
+        options=options,
+        unseen_worlds=args.unseen_worlds,
+        goal_bearing_deg=args.goal_bearing,
+        workers=workers,
+        progress=not args.quiet and workers == 1,
+    )
+    files = save_evaluation(evaluation, args.out)
+    print(evaluation.table())
+    print(f"wrote {files['metrics']}, {files['plot']}, {files['trajectories']}")
+    return 0

@@ -1,0 +1,90 @@
+"""``selfnav reproduce``: the paper's experiments in one command, as a report beside its numbers.
+
+Collects (or reuses) the unsupervised and expert data, trains every network of
+both experiments (training bias 0..90 % on 2x67 images, output bias x = 0..0.25
+on 1x67, each with its supervised benchmark), evaluates them and the reference
+controllers over seeds, and writes ``DIR/report.md``, ``DIR/report.html``,
+``DIR/results.json``, the Tables A3/A4 CSVs and the figures. ``DIR/cache`` keeps
+every finished step: run the same command again to finish an interrupted run,
+or with one setting changed to rerun only what depends on it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+from selfnav.cli.args import positive_int
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    from selfnav.reproduce.profiles import PROFILES
+
+    p = sub.add_parser(
+        "reproduce",
+        help="reproduce the paper's experiments and write a report beside its numbers",
+        description=(
+            "Reproduce both of the paper's experiments (training bias, output bias) with their "
+            "supervised benchmarks and reference controllers; writes DIR/report.md, "
+            "report.html, results.json, Tables A3/A4 as CSV and Figures 2, 4, 5, 6, A1, A2. "
+            "Finished steps are cached in DIR/cache: rerun to resume, or change a setting to "
+            "rerun only its dependants."
+        ),
+    )
+    p.add_argument(
+        "--profile",
+        choices=tuple(PROFILES),
+        default="quick",
+        help="quick (minutes), paper (the paper's sizes) or smoke (tests); default quick",
+    )
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory")
+    p.add_argument(
+        "--workers",
+        type=positive_int,
+        metavar="K",
+        help="processes for collection, training, evaluation (default: up to 2, the CPUs)",
+    )
+    p.add_argument(
+        "--backend", choices=("local", "ray"), default="local", help="collection backend (local)"
+    )
+    p.add_argument("--seeds", type=positive_int, metavar="R", help="evaluation seeds per setting")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="change one profile field, e.g. --set decisions=500 --set biases=0,30 (repeatable)",
+    )
+    p.add_argument("--quiet", action="store_true", help="no per-step lines")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from selfnav.reproduce import get_profile, reproduce
+    from selfnav.reproduce.profiles import parse_setting
+
+    overrides = dict(parse_setting(s) for s in args.set)
+    if args.seeds is not None:
+        overrides["seeds"] = args.seeds
+    profile = get_profile(args.profile, **overrides)
+    workers = args.workers or max(1, min(2, os.cpu_count() or 1))
+    command = "selfnav " + " ".join(sys.argv[1:]) if sys.argv[1:2] == ["reproduce"] else ""
+    outcome = reproduce(
+        profile,
+        args.out,
+        workers=workers,
+        backend=args.backend,
+        progress=not args.quiet,
+        echo=None if args.quiet else print,
+        command=command,
+    )
+    for f in outcome.results["findings"]:
+        print(f"{f['verdict']:>15}: {f['claim']}")
+    print(
+        f"{len(outcome.stats.ran)} steps ran, {len(outcome.stats.reused)} reused, "
+        f"{outcome.seconds:.1f} s; report: {outcome.files['markdown']} "
+        f"(and {outcome.files['html'].name}, results.json, figures) in {args.out}"
+    )
+    return 0

@@ -1,0 +1,132 @@
+"""``selfnav train``: a training set from collected records, then the CNN, into a model directory.
+
+The set's kind follows the paper: ``--bias B`` gives a biased set (SPEC section
+6, meant for 2x67), expert or human records give the supervised set (5,000 per
+folder), unsupervised records the collision-avoidance set. The model directory
+holds ``weights.safetensors``, ``model.json``, ``curves.csv`` and ``curves.png``
+(the paper's Figure A2).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from selfnav.cli.args import positive_int
+
+SOURCES = ("unsupervised", "expert", "human", "policy")
+
+
+def _bias(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a percentage 0..100, got {text!r}") from None
+    if not 0 <= value <= 100:
+        raise argparse.ArgumentTypeError(f"bias must be in 0..100 (percent), got {value:g}")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}")
+    return value
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "train",
+        help="train the navigation CNN on collected records",
+        description="Draw a training set (SPEC section 6) from the Parquet records in DATA and "
+        "train the SPEC section 7 CNN on it; writes a model directory for "
+        "`selfnav evaluate` and selfnav.load_controller.",
+    )
+    p.add_argument("data", type=Path, metavar="DATA", help="directory of Parquet records")
+    p.add_argument("--image", choices=("1x67", "2x67"), required=True, help="image type")
+    p.add_argument("--out", type=Path, required=True, metavar="MODEL", help="model directory")
+    p.add_argument("--bias", type=_bias, metavar="B", help="biased set: percent from goal sectors")
+    p.add_argument(
+        "--source", choices=SOURCES, default="unsupervised", help="records to use (unsupervised)"
+    )
+    p.add_argument(
+        "--kind",
+        choices=("supervised", "biased", "collision-avoidance"),
+        help="override the training-set kind the other options imply",
+    )
+    p.add_argument("--profile", choices=("paper", "quick"), default="paper", help="(paper)")
+    p.add_argument("--seed", type=int, default=0, help="set, split, weights, shuffling (0)")
+    p.add_argument(
+        "--per-decision", type=positive_int, default=20_000, help="images per decision (20000)"
+    )
+    p.add_argument("--downsampling", choices=("stride", "min"), default="stride")
+    p.add_argument("--epochs", type=positive_int, help="override the profile's epochs")
+    p.add_argument("--learning-rate", type=_positive_float, help="override the learning rate")
+    p.add_argument("--batch-size", type=positive_int, help="override the mini-batch size")
+    p.add_argument(
+        "--threads", type=positive_int, default=1, help="torch threads (1: fastest when shared)"
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from selfnav.datasets import Kind, build_training_set
+    from selfnav.model.spec import ModelSpec
+    from selfnav.training import profile, train_and_save
+
+    try:
+        import torch  # noqa: F401
+    except ImportError:
+        raise ValueError(
+            "training needs PyTorch: pip install 'selfnav[train]' (or torch==2.x CPU build)"
+        ) from None
+    kind: Kind = args.kind or (
+        "biased"
+        if args.bias is not None
+        else "supervised"
+        if args.source in ("expert", "human")
+        else "collision-avoidance"
+    )
+    spec = ModelSpec.from_image_type(args.image, downsampling=args.downsampling)
+    data = build_training_set(
+        args.data,
+        rows=spec.rows,
+        kind=kind,
+        bias_percent=args.bias or 0.0,
+        per_decision=args.per_decision,
+        seed=args.seed,
+        sources=(args.source,),
+        downsampling=args.downsampling,
+    )
+    print(f"training set: {kind}, {args.source} records, {len(data)} {spec.image_type} images")
+    print(data.table())
+    config = profile(
+        args.profile,
+        epochs=args.epochs,
+        learning_rate=args.learning_rate,
+        batch_size=args.batch_size,
+        threads=args.threads,
+        seed=args.seed,
+    )
+    out = train_and_save(
+        data,
+        spec,
+        args.out,
+        config,
+        progress=not args.quiet,
+        extra_metadata={"profile": args.profile, "records": str(args.data)},
+    )
+    from selfnav.model.store import load_model
+
+    t = load_model(out).metadata["training"]
+    val = t["final_val_accuracy"]
+    print(
+        f"trained in {t['seconds']:.1f} s: training accuracy {t['final_train_accuracy']:.3f}, "
+        f"validation accuracy {'n/a' if val is None else f'{val:.3f}'}"
+    )
+    print(f"wrote {out}/ (weights.safetensors, model.json, curves.csv, curves.png)")
+    return 0

@@ -1,0 +1,216 @@
+"""The CNN controller (SPEC section 8): a scan becomes an image, the network picks a move.
+
+Plain argmax of the network's output, or the paper's *output-biased* CNN: the
+outputs (softmax probabilities) are scaled by factors that depend on the sector
+the robot faces and on ``x``, then the largest wins. The factor table is
+configuration (:class:`OutputBiasTable`); the default is SPEC section 8's
+*interpretation* of the paper's Table 1, of which only the east row is known.
+
+Inference runs in numpy (:class:`selfnav.model.NumpyCNN`), so a robot needs no
+PyTorch; ``backend="torch"`` runs the PyTorch network instead, for checking. An
+exported ``.onnx`` file runs on onnxruntime (:class:`selfnav.model.onnx.OnnxNet`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from selfnav.decision import Decision
+from selfnav.frames import SECTOR_HALF_WIDTH_DEG, heading_offset_deg, wrap_deg
+from selfnav.images import DOWNSAMPLE_FACTOR, downsample
+from selfnav.lidar import LidarConfig
+from selfnav.model.spec import ModelError
+from selfnav.model.store import Model, load_model
+
+_DECISIONS = (Decision.STRAIGHT, Decision.LEFT, Decision.RIGHT)
+
+
+def _default_coefficients() -> dict[str, tuple[tuple[float, float], ...]]:
+    # factor = a + b * x, for (STRAIGHT, LEFT, RIGHT); S+ is the south sector with the goal
+    # on the robot's left (offset > 0), S- with it on the right.
+    return {
+        "N": ((1, 2), (1, 0), (1, 0)),
+        "E": ((1, 0), (1, 2), (1, -2)),
+        "W": ((1, 0), (1, -2), (1, 2)),
+        "S+": ((1, -2), (1, 2), (1, 0)),
+        "S-": ((1, -2), (1, 0), (1, 2)),
+    }
+
+
+@dataclass(frozen=True)
+class OutputBiasTable:
+    """Output scale factors per sector, linear in the bias ``x``: ``a + b * x``.
+
+    Attributes:
+        coefficients: for each of ``N``, ``E``, ``W``, ``S+`` (south, goal on the
+            left, offset > 0) and ``S-`` (offset < 0): three ``(a, b)`` pairs, for
+            STRAIGHT, LEFT, RIGHT. Enter the paper's real Table 1 here when known;
+            a constant factor is ``(value, 0)``.
+    """
+
+    coefficients: dict[str, tuple[tuple[float, float], ...]] = field(
+        default_factory=_default_coefficients
+    )
+
+    def __post_init__(self) -> None:
+        need = {"N", "E", "W", "S+", "S-"}
+        if set(self.coefficients) != need:
+            raise ValueError(
+                f"OutputBiasTable needs rows {sorted(need)}, got {sorted(self.coefficients)}"
+            )
+        for key, row in self.coefficients.items():
+            arr = np.asarray(row, dtype=float)
+            if arr.shape != (3, 2) or not np.all(np.isfinite(arr)):
+                raise ValueError(
+                    f"OutputBiasTable row {key!r} must be three finite (a, b) pairs, got {row!r}"
+                )
+
+    def factors(self, offset_deg: float, x: float) -> NDArray[np.float64]:
+        """Factors (STRAIGHT, LEFT, RIGHT) for a heading offset from the goal, degrees."""
+        off = float(offset_deg)
+        if abs(off) <= SECTOR_HALF_WIDTH_DEG:
+            key = "N"
+        elif abs(off) >= 180.0 - SECTOR_HALF_WIDTH_DEG:
+            key = "S+" if off > 0 else "S-"
+        else:
+            key = "E" if off > 0 else "W"
+        ab = np.asarray(self.coefficients[key], dtype=float)
+        return ab[:, 0] + ab[:, 1] * x
+
+
+class CNNController:
+    """Drive with a trained network.
+
+    Args:
+        model: a loaded :class:`~selfnav.model.Model`, a model directory, or an ``.onnx``
+            file from ``selfnav export`` (then the backend is onnxruntime).
+        output_bias: the paper's ``x`` (0 .. 0.25); ``None`` or 0 is plain argmax.
+        bias_table: factor table for the output bias (SPEC section 8 by default).
+        backend: ``numpy`` (no torch needed) or ``torch``.
+        max_invalid_fraction: refuse a scan with more ``NaN`` beams than this share;
+            a dead lidar returns NaN everywhere and must not read as open space.
+    """
+
+    def __init__(
+        self,
+        model: Model | str | Path,
+        output_bias: float | None = None,
+        bias_table: OutputBiasTable | None = None,
+        backend: str = "numpy",
+        max_invalid_fraction: float = 0.5,
+    ) -> None:
+        if not isinstance(model, Model) and str(model).endswith(".onnx"):
+            from selfnav.model.onnx import OnnxNet
+
+            onnx_net = OnnxNet(model)
+            self.model: Model | None = None
+            self.spec = onnx_net.spec
+            backend = "onnx"
+        else:
+            self.model = model if isinstance(model, Model) else load_model(model)
+            self.spec = self.model.spec
+        spec = self.spec
+        if output_bias is not None and not (math.isfinite(output_bias) and output_bias >= 0):
+            raise ValueError(f"output_bias must be a finite number >= 0, got {output_bias!r}")
+        self.output_bias = float(output_bias or 0.0)
+        self.bias_table = bias_table or OutputBiasTable()
+        self.max_invalid_fraction = float(max_invalid_fraction)
+        self.lidar = LidarConfig(
+            beams=spec.beams, max_range_m=spec.max_range_m, fov_deg=spec.fov_deg
+        )
+        self._column_deg = np.degrees(self.lidar.angles()[::DOWNSAMPLE_FACTOR])
+        if backend == "onnx":
+            self._probabilities = onnx_net.probabilities
+        elif backend == "numpy" and self.model is not None:
+            net = self.model.numpy_net()
+            self._probabilities = net.probabilities
+        elif backend == "torch" and self.model is not None:
+            self._probabilities = self._torch_probabilities()
+        else:
+            raise ValueError(f"unknown backend {backend!r}: expected 'numpy' or 'torch'")
+        self.backend = backend
+
+    def _torch_probabilities(self):
+        import torch
+
+        from selfnav.model.torch_net import SelfNavCNN
+
+        assert self.model is not None
+        net = SelfNavCNN.from_tensors(self.model.spec, self.model.tensors)
+
+        def run(images: NDArray) -> NDArray:
+            with torch.no_grad():
+                x = torch.from_numpy(np.asarray(images, dtype=np.uint8))
+                single = x.ndim == 2
+                out = torch.softmax(net(x[None] if single else x), dim=-1).numpy()
+            return out[0] if single else out
+
+        return run
+
+    def image(self, ranges: ArrayLike, bearing_deg: float, goal_bearing_deg: float = 0.0):
+        """The network's input for one scan (rows, 67) uint8, after checking the scan.
+
+        The same pixels as :func:`selfnav.images.scan_to_image`, computed with a
+        few precomputed tables: this runs at every decision on the robot.
+        """
+        r = np.asarray(ranges, dtype=np.float64)
+        beams = self.lidar.beams
+        if r.shape != (beams,):
+            raise ValueError(
+                f"ranges must be one scan of {beams} beams (this model's lidar), "
+                f"got shape {r.shape}"
+            )
+        if not (math.isfinite(bearing_deg) and math.isfinite(goal_bearing_deg)):
+            raise ValueError("bearing_deg and goal_bearing_deg must be finite")
+        nan = np.isnan(r)
+        invalid = int(np.count_nonzero(nan))
+        if invalid > self.max_invalid_fraction * beams:
+            raise ValueError(
+                f"{invalid} of {beams} beams are NaN (invalid, REP 117): the lidar looks "
+                "faulty; refusing to read that as open space"
+            )
+        if np.count_nonzero(r < 0) > np.count_nonzero(r == -np.inf):
+            raise ValueError("ranges must not be negative (REP 117: too close is -inf)")
+        spec = self.spec
+        if spec.downsampling == "stride" and not invalid:
+            d = r[::DOWNSAMPLE_FACTOR]
+        else:
+            d = downsample(r, spec.downsampling)
+        # lidar_row's rule: +inf and NaN -> max range (255), -inf -> 0 (clip), round half up.
+        top = self.lidar.max_range_m
+        d = np.fmin(d, top)  # fmin: NaN -> top, +inf -> top
+        lidar = np.floor(255.0 * np.maximum(d, 0.0) / top + 0.5).astype(np.uint8)
+        if spec.rows == 1:
+            return lidar[None, :]
+        off = np.abs(wrap_deg((bearing_deg - self._column_deg) - goal_bearing_deg))
+        compass = np.floor(255.0 * (1.0 - off / 180.0) + 0.5).astype(np.uint8)
+        return np.stack((compass, lidar))
+
+    def probabilities(
+        self, ranges: ArrayLike, bearing_deg: float, goal_bearing_deg: float = 0.0
+    ) -> NDArray[np.float64]:
+        """The network's softmax output (STRAIGHT, LEFT, RIGHT) for one scan."""
+        return np.asarray(
+            self._probabilities(self.image(ranges, bearing_deg, goal_bearing_deg)), dtype=float
+        )
+
+    def decide(
+        self, ranges: NDArray[np.float64], bearing_deg: float, goal_bearing_deg: float = 0.0
+    ) -> Decision:
+        p = self.probabilities(ranges, bearing_deg, goal_bearing_deg)
+        if self.output_bias:
+            off = float(heading_offset_deg(bearing_deg, goal_bearing_deg))
+            p = p * self.bias_table.factors(off, self.output_bias)
+        return _DECISIONS[int(np.argmax(p))]
+
+    def decide_images(self, images: NDArray[np.uint8]) -> NDArray[np.int8]:
+        """Argmax decisions (1..3) for a batch of images (n, rows, 67): no output bias."""
+        images = np.asarray(images)
+        if images.ndim != 3:
+            raise ModelError(f"expected a batch of images (n, rows, width), got {images.shape}")
+        return (np.argmax(self._probabilities(images), axis=-1) + 1).astype(np.int8)

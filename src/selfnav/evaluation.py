@@ -1,0 +1,249 @@
+"""The paper's evaluation protocol (SPEC section 9), over seeds and worlds.
+
+Each run starts in the initial zone facing the goal, makes ``decisions`` moves
+(9,999 in the paper: 10,000 positions) and resets to a random start zone on a
+collision or at the goal end. A run's seed seeds the simulator (resets, sensor
+noise) and, for seeded controllers such as ``random``, the controller; runs are
+independent, so they can go to worker processes and give the same numbers.
+Unseen worlds are the default arena generated with other seeds
+(``UNSEEN_WORLD_SEED + k``), never the training world's.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from selfnav.controllers.registry import NEEDS_SIM, SEEDED, load_controller
+from selfnav.metrics import HEADLINE, RunMetrics, run_metrics, summarise
+from selfnav.rollout import Trajectory, drive
+from selfnav.simulator import Simulator
+from selfnav.world import World
+
+EVALUATION_FORMAT = "selfnav-evaluation/1"
+#: Unseen world k is ``World.generate(seed=UNSEEN_WORLD_SEED + k)``.
+UNSEEN_WORLD_SEED = 1000
+#: The paper's run length: 9,999 decisions, 10,000 positions.
+PAPER_DECISIONS = 9999
+
+
+@dataclass
+class RunResult:
+    """One seed's run on one world."""
+
+    world_id: str
+    seed: int
+    metrics: RunMetrics
+    trajectory: Trajectory
+    seconds: float
+
+
+def run_one(
+    controller: str,
+    options: dict[str, Any],
+    world: World,
+    seed: int,
+    decisions: int = PAPER_DECISIONS,
+    goal_bearing_deg: float = 0.0,
+    progress: bool = False,
+) -> RunResult:
+    """One run of the protocol; builds its own simulator and controller."""
+    sim = Simulator(world, seed=seed, goal_bearing_deg=goal_bearing_deg)
+    opts = dict(options)
+    key = controller.strip().lower()
+    if key in NEEDS_SIM:
+        opts["sim"] = sim
+    if key in SEEDED:
+        opts.setdefault("seed", seed)
+    ctrl = load_controller(controller, **opts)
+    started = time.perf_counter()
+    traj = drive(
+        sim, ctrl, decisions, progress=progress, desc=f"{Path(controller).name} seed {seed}"
+    )
+    seconds = time.perf_counter() - started
+    return RunResult(world.world_id, seed, run_metrics(traj, goal_bearing_deg), traj, seconds)
+
+
+def _run_job(args: tuple) -> RunResult:
+    controller, options, world_dict, seed, decisions, goal = args
+    return run_one(controller, options, World.from_dict(world_dict), seed, decisions, goal)
+
+
+@dataclass
+class Evaluation:
+    """Runs of one controller; ``report()`` is what ``metrics.json`` holds."""
+
+    controller: str
+    options: dict[str, Any]
+    decisions: int
+    seeds: list[int]
+    goal_bearing_deg: float
+    world: World
+    runs: list[RunResult]
+    unseen: list[tuple[World, list[RunResult]]] = field(default_factory=list)
+    seconds: float = 0.0
+
+    def report(self) -> dict[str, Any]:
+        """The figures as JSON: headline mean/std, totals, per-seed and unseen worlds."""
+        out: dict[str, Any] = {
+            "format": EVALUATION_FORMAT,
+            "controller": self.controller,
+            "options": {k: v for k, v in self.options.items() if _jsonable(v)},
+            "decisions": self.decisions,
+            "seeds": self.seeds,
+            "goal_bearing_deg": self.goal_bearing_deg,
+            "world_id": self.world.world_id,
+        }
+        out.update(summarise([r.metrics for r in self.runs]))
+        out["per_seed"] = [_per_run(r) for r in self.runs]
+        if self.unseen:
+            all_unseen = [r.metrics for _, runs in self.unseen for r in runs]
+            out["unseen_worlds"] = {
+                **summarise(all_unseen),
+                "worlds": [
+                    {
+                        "world_id": w.world_id,
+                        **summarise([r.metrics for r in runs]),
+                        "per_seed": [_per_run(r) for r in runs],
+                    }
+                    for w, runs in self.unseen
+                ],
+            }
+        out["seconds"] = round(self.seconds, 2)
+        return out
+
+    def table(self) -> str:
+        """A text table: one line for the training world, one for unseen worlds."""
+        rows = [("world", self.world.world_id, summarise([r.metrics for r in self.runs]))]
+        if self.unseen:
+            all_unseen = [r.metrics for _, runs in self.unseen for r in runs]
+            rows.append(("unseen", f"{len(self.unseen)} worlds", summarise(all_unseen)))
+        head = (
+            f"{'':8} {'':16} {'direction':>16} {'north time':>16} {'collision avoid.':>18} "
+            f"{'arrivals':>9} {'resets':>7}"
+        )
+        lines = [f"{self.controller}: {len(self.seeds)} seeds x {self.decisions} decisions", head]
+        for label, ident, s in rows:
+            cells = [f"{100 * s[k]['mean']:6.1f} +- {100 * s[k]['std']:4.1f} %" for k in HEADLINE]
+            lines.append(
+                f"{label:8} {ident:16} {cells[0]:>16} {cells[1]:>16} {cells[2]:>18} "
+                f"{s['goal_arrivals']:>9} {s['resets']:>7}"
+            )
+        return "\n".join(lines)
+
+
+def _jsonable(v: Any) -> bool:
+    try:
+        json.dumps(v)
+    except TypeError:
+        return False
+    return True
+
+
+def _per_run(r: RunResult) -> dict[str, Any]:
+    return {"seed": r.seed, **r.metrics.to_dict(), "seconds": round(r.seconds, 3)}
+
+
+def evaluate(
+    controller: str,
+    world: World | None = None,
+    seeds: int | list[int] = 5,
+    decisions: int = PAPER_DECISIONS,
+    options: dict[str, Any] | None = None,
+    unseen_worlds: int = 0,
+    goal_bearing_deg: float = 0.0,
+    workers: int = 1,
+    progress: bool = False,
+) -> Evaluation:
+    """Run the protocol for each seed on ``world`` (default arena) and on unseen worlds.
+
+    Args:
+        controller: a name for :func:`selfnav.load_controller` or a model directory.
+        world: the training world; ``World.generate(seed=0)`` by default.
+        seeds: how many (0, 1, ...) or which.
+        decisions: moves per run.
+        options: controller options (``output_bias=...`` for a model, ...).
+        unseen_worlds: also run every seed on this many freshly generated worlds.
+        workers: processes to spread runs over (1: in this process).
+    """
+    if decisions <= 0:
+        raise ValueError(f"decisions must be > 0, got {decisions}")
+    seed_list = list(range(seeds)) if isinstance(seeds, int) else [int(s) for s in seeds]
+    if not seed_list:
+        raise ValueError("need at least one seed")
+    if unseen_worlds < 0:
+        raise ValueError(f"unseen_worlds must be >= 0, got {unseen_worlds}")
+    world = world or World.generate(seed=0)
+    options = dict(options or {})
+    # Fail fast, in this process, on a bad name, path or option.
+    if controller.strip().lower() not in NEEDS_SIM:
+        load_controller(controller, **options)
+    worlds = [world] + [World.generate(seed=UNSEEN_WORLD_SEED + k) for k in range(unseen_worlds)]
+    jobs = [
+        (controller, options, w.to_dict(), s, decisions, goal_bearing_deg)
+        for w in worlds
+        for s in seed_list
+    ]
+    started = time.perf_counter()
+    if workers > 1 and len(jobs) > 1:
+        with ProcessPoolExecutor(min(workers, len(jobs)), mp_context=get_context("spawn")) as pool:
+            results = list(pool.map(_run_job, jobs))
+    else:
+        results = []
+        for job in jobs:
+            c, o, _, s, d, g = job
+            w = worlds[len(results) // len(seed_list)]
+            results.append(run_one(c, o, w, s, d, g, progress=progress))
+    k = len(seed_list)
+    return Evaluation(
+        controller=controller,
+        options=options,
+        decisions=decisions,
+        seeds=seed_list,
+        goal_bearing_deg=goal_bearing_deg,
+        world=world,
+        runs=results[:k],
+        unseen=[(worlds[i], results[i * k : (i + 1) * k]) for i in range(1, len(worlds))],
+        seconds=time.perf_counter() - started,
+    )
+
+
+def plot_trajectories(evaluation: Evaluation, path: str | Path, title: str | None = None) -> Path:
+    """Every seed's path on the training world, one colour each: the paper's Figure 6."""
+    from selfnav.plots import arena_figure, draw_path, save_png
+
+    fig = arena_figure(evaluation.world)
+    ax = fig.axes[0]
+    colours = ["tab:blue", "tab:red", "tab:green", "tab:purple", "tab:orange", "tab:cyan"]
+    for i, run in enumerate(evaluation.runs):
+        draw_path(ax, run.trajectory.path_pieces(), colours[i % len(colours)], f"seed {run.seed}")
+    ax.legend(loc="upper right", fontsize=6)
+    ax.set_title(
+        title or f"{Path(evaluation.controller).name}: {evaluation.decisions} decisions", fontsize=8
+    )
+    return save_png(fig, path)
+
+
+def save_evaluation(evaluation: Evaluation, out: str | Path) -> dict[str, Path]:
+    """Write ``metrics.json``, ``trajectories.png`` and ``trajectories.npz`` to ``out``."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    metrics = out / "metrics.json"
+    metrics.write_text(json.dumps(evaluation.report(), indent=1) + "\n")
+    arrays: dict[str, np.ndarray] = {}
+    for r in evaluation.runs:
+        t = r.trajectory
+        for name in ("starts", "ends", "decisions", "bearings_deg", "collided", "reached_goal"):
+            arrays[f"seed{r.seed}_{name}"] = getattr(t, name)
+        arrays[f"seed{r.seed}_path_length_m"] = t.path_length_m
+    npz = out / "trajectories.npz"
+    np.savez_compressed(npz, **arrays)  # type: ignore[arg-type]
+    png = plot_trajectories(evaluation, out / "trajectories.png")
+    return {"metrics": metrics, "trajectories": npz, "plot": png}

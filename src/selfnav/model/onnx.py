@@ -1,0 +1,170 @@
+"""ONNX export of a trained model, and a runtime that needs only numpy and onnxruntime.
+
+The graph is built straight from the stored tensors with ``onnx.helper`` (no
+PyTorch): uint8 image in, the training mean subtracted, the three conv - batch
+norm - ReLU (- max pool) blocks, the fully connected layer, softmax out. The
+model's :class:`~selfnav.model.spec.ModelSpec` rides along in the file's
+metadata, so an ``.onnx`` file alone is enough to drive a robot.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from selfnav.model.spec import BN_EPS, CLASSES, MODEL_FORMAT, ModelError, ModelSpec
+from selfnav.model.store import Model
+
+SPEC_KEY = "selfnav.spec"
+FORMAT_KEY = "selfnav.format"
+OPSET = 17
+
+
+def export_onnx(model: Model, out: str | Path) -> Path:
+    """Write ``model`` as an ONNX file (opset 17) with its spec in the metadata."""
+    try:
+        import onnx
+        from onnx import TensorProto, helper, numpy_helper
+    except ImportError:
+        raise ImportError("exporting to ONNX needs onnx: pip install 'selfnav[onnx]'") from None
+
+    spec, t = model.spec, model.tensors
+    k1, _, _ = spec.kernel_rows()
+    inits = [
+        numpy_helper.from_array(np.asarray(v, dtype=np.float32), name)
+        for name, v in t.items()
+        if name in spec.tensor_shapes()
+    ]
+    nodes = [
+        helper.make_node("Cast", ["image"], ["pixels"], to=TensorProto.FLOAT),
+        helper.make_node("Sub", ["pixels", "input_mean"], ["centred"]),
+        helper.make_node("Unsqueeze", ["centred", "axis1"], ["x0"]),
+    ]
+    inits.append(numpy_helper.from_array(np.array([1], dtype=np.int64), "axis1"))
+    pools = {"1": (2, 2) if spec.rows > 1 else (1, 2), "2": (1, 2), "3": None}
+    x = "x0"
+    for name, kh in (("1", k1), ("2", 1), ("3", 1)):
+        pad = kh // 2
+        nodes += [
+            helper.make_node(
+                "Conv",
+                [x, f"conv{name}.weight", f"conv{name}.bias"],
+                [f"c{name}"],
+                kernel_shape=[kh, 3],
+                pads=[pad, 1, pad, 1],
+            ),
+            helper.make_node(
+                "BatchNormalization",
+                [
+                    f"c{name}",
+                    f"bn{name}.weight",
+                    f"bn{name}.bias",
+                    f"bn{name}.running_mean",
+                    f"bn{name}.running_var",
+                ],
+                [f"n{name}"],
+                epsilon=BN_EPS,
+            ),
+            helper.make_node("Relu", [f"n{name}"], [f"r{name}"]),
+        ]
+        x = f"r{name}"
+        pool = pools[name]
+        if pool is not None:
+            nodes.append(
+                helper.make_node(
+                    "MaxPool", [x], [f"p{name}"], kernel_shape=list(pool), strides=list(pool)
+                )
+            )
+            x = f"p{name}"
+    nodes += [
+        helper.make_node("Flatten", [x], ["flat"], axis=1),
+        helper.make_node("Gemm", ["flat", "fc.weight", "fc.bias"], ["logits"], transB=1),
+        helper.make_node("Softmax", ["logits"], ["probabilities"], axis=1),
+    ]
+    graph = helper.make_graph(
+        nodes,
+        "selfnav_cnn",
+        [helper.make_tensor_value_info("image", TensorProto.UINT8, ["n", spec.rows, spec.width])],
+        [helper.make_tensor_value_info("probabilities", TensorProto.FLOAT, ["n", len(CLASSES)])],
+        inits,
+    )
+    proto = helper.make_model(
+        graph, opset_imports=[helper.make_opsetid("", OPSET)], producer_name="selfnav"
+    )
+    proto.ir_version = 8
+    helper.set_model_props(
+        proto,
+        {
+            SPEC_KEY: json.dumps(spec.to_dict()),
+            FORMAT_KEY: MODEL_FORMAT,
+            "selfnav.classes": ",".join(CLASSES),
+        },
+    )
+    onnx.checker.check_model(proto)
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(out.name + ".tmp")
+    tmp.write_bytes(proto.SerializeToString())
+    tmp.replace(out)
+    return out
+
+
+class OnnxNet:
+    """A selfnav network in an ONNX file, run by onnxruntime: no PyTorch anywhere.
+
+    Raises:
+        ModelError: the file is not a selfnav model of the expected shape.
+    """
+
+    def __init__(self, path: str | Path) -> None:
+        try:
+            import onnxruntime as ort
+        except ImportError:
+            raise ImportError(
+                "running .onnx models needs onnxruntime: pip install 'selfnav[deploy]'"
+            ) from None
+        path = Path(path)
+        try:
+            options = ort.SessionOptions()
+            options.intra_op_num_threads = 1
+            self.session = ort.InferenceSession(
+                str(path), options, providers=["CPUExecutionProvider"]
+            )
+        except Exception as exc:  # onnxruntime raises its own exception types
+            raise ModelError(f"{path}: not a readable ONNX model ({exc})") from None
+        meta = self.session.get_modelmeta().custom_metadata_map
+        if SPEC_KEY not in meta:
+            raise ModelError(f"{path}: an ONNX file, but not a selfnav model (no {SPEC_KEY})")
+        self.spec = ModelSpec.from_dict(json.loads(meta[SPEC_KEY]))
+        inputs, outputs = self.session.get_inputs(), self.session.get_outputs()
+        want_in = ["n", self.spec.rows, self.spec.width]
+        if (
+            len(inputs) != 1
+            or list(inputs[0].shape)[1:] != want_in[1:]
+            or inputs[0].type != "tensor(uint8)"
+        ):
+            raise ModelError(
+                f"{path}: input {[(i.name, i.shape, i.type) for i in inputs]} does "
+                f"not match a {self.spec.image_type} selfnav model (uint8 {want_in})"
+            )
+        if len(outputs) != 1 or list(outputs[0].shape)[1:] != [len(CLASSES)]:
+            raise ModelError(
+                f"{path}: output {[(o.name, o.shape) for o in outputs]} is not the "
+                f"{len(CLASSES)} decision probabilities"
+            )
+        self._input = inputs[0].name
+
+    def probabilities(self, images: ArrayLike) -> NDArray[np.float32]:
+        """Softmax outputs (n, 3) for uint8 images (n, rows, width), or (3,) for one."""
+        x = np.asarray(images, dtype=np.uint8)
+        single = x.ndim == 2
+        if x.shape[-2:] != (self.spec.rows, self.spec.width):
+            raise ModelError(
+                f"this is a {self.spec.image_type} model: it needs images of shape "
+                f"(n, {self.spec.rows}, {self.spec.width}), got {x.shape}"
+            )
+        out = self.session.run(None, {self._input: x[None] if single else x})[0]
+        return out[0] if single else out

@@ -1,0 +1,154 @@
+"""What a trained model is, independent of any framework: image type, pixels, tensors.
+
+The network (SPEC section 7, *interpretation* of the paper's Table A1, after
+MATLAB's digit-recognition example)::
+
+    input (rows x 67, uint8 pixels minus the training set's mean image: MATLAB's 'zerocenter')
+    conv 3x3 'same' 8  -> batch norm -> ReLU -> max pool 2x2 stride 2 (1x2 on one-row input)
+    conv 3x3 'same' 16 -> batch norm -> ReLU -> max pool 1x2 stride 2
+    conv 3x3 'same' 32 -> batch norm -> ReLU
+    fully connected 3 -> softmax           (STRAIGHT, LEFT, RIGHT)
+
+A 3x3 'same' convolution over a one-row feature map only ever multiplies its
+middle kernel row with data (the other rows meet zero padding and get zero
+gradient), so on one-row maps it is stored as the 1x3 kernel it is: the same
+function with no dead weights. Pooling floors odd widths, as MATLAB does
+(67 -> 33 -> 16), so the fully connected layer sees 32 x 1 x 16 = 512 values.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from typing import Literal
+
+#: Format written by this version; a newer one is refused with a clear error.
+MODEL_FORMAT = "selfnav-model/1"
+MODEL_FORMAT_VERSION = 1
+#: Class order of the network's outputs (the paper's decisions 1, 2, 3).
+CLASSES = ("STRAIGHT", "LEFT", "RIGHT")
+CHANNELS = (8, 16, 32)
+BN_EPS = 1e-5
+
+
+class ModelError(ValueError):
+    """A model directory that cannot be used: missing, corrupted, newer, or mismatched."""
+
+
+def parse_format(text: object) -> int:
+    """The version number of a ``selfnav-model/N`` string, or a clear error."""
+    match = re.fullmatch(r"selfnav-model/(\d+)", str(text))
+    if not match:
+        raise ModelError(f"model.json: format {text!r} is not a selfnav model ('selfnav-model/N')")
+    version = int(match.group(1))
+    if version > MODEL_FORMAT_VERSION:
+        raise ModelError(
+            f"model.json: format {text!r} is newer than this selfnav reads ({MODEL_FORMAT}); "
+            "upgrade selfnav to use this model"
+        )
+    return version
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    """The input a network expects and the shape of its layers.
+
+    Attributes:
+        rows: 1 (lidar row only, ``1x67``) or 2 (compass row on top, ``2x67``).
+        width: image columns (67 for 667 beams, one every 10).
+        downsampling: ``stride`` (every 10th beam) or ``min`` (nearest of each 10).
+        beams: ranges per scan the model was trained on.
+        max_range_m: lidar range mapped to pixel 255.
+        fov_deg: lidar field of view the compass row was drawn for.
+    """
+
+    rows: int = 2
+    width: int = 67
+    downsampling: Literal["stride", "min"] = "stride"
+    beams: int = 667
+    max_range_m: float = 5.6
+    fov_deg: float = 240.0
+
+    def __post_init__(self) -> None:
+        if self.rows not in (1, 2):
+            raise ModelError(f"ModelSpec.rows must be 1 (1x67) or 2 (2x67), got {self.rows!r}")
+        if self.width < 4:
+            raise ModelError(f"ModelSpec.width must be >= 4, got {self.width!r}")
+        if self.downsampling not in ("stride", "min"):
+            raise ModelError(
+                f"ModelSpec.downsampling must be 'stride' or 'min', got {self.downsampling!r}"
+            )
+
+    @classmethod
+    def from_image_type(cls, image: str, **fields) -> ModelSpec:
+        """``"1x67"`` or ``"2x67"`` (any width) to a spec."""
+        match = re.fullmatch(r"([12])x(\d+)", str(image).strip().lower())
+        if not match:
+            raise ModelError(f"image type must be '1x67' or '2x67', got {image!r}")
+        return cls(rows=int(match.group(1)), width=int(match.group(2)), **fields)
+
+    @property
+    def image_type(self) -> str:
+        """``"1x67"`` or ``"2x67"``."""
+        return f"{self.rows}x{self.width}"
+
+    def kernel_rows(self) -> tuple[int, int, int]:
+        """Kernel heights of the three convolutions (3, or 1 on one-row maps)."""
+        first = 3 if self.rows > 1 else 1
+        return first, 1, 1
+
+    def pooled_widths(self) -> tuple[int, int]:
+        """Widths after the first and second pooling (67 -> 33 -> 16)."""
+        w1 = self.width // 2
+        return w1, w1 // 2
+
+    def tensor_shapes(self) -> dict[str, tuple[int, ...]]:
+        """Every stored tensor, framework-neutral (PyTorch's layouts and names)."""
+        k1, k2, k3 = self.kernel_rows()
+        c1, c2, c3 = CHANNELS
+        shapes: dict[str, tuple[int, ...]] = {"input_mean": (self.rows, self.width)}
+        for name, cin, cout, kh in (("1", 1, c1, k1), ("2", c1, c2, k2), ("3", c2, c3, k3)):
+            shapes[f"conv{name}.weight"] = (cout, cin, kh, 3)
+            shapes[f"conv{name}.bias"] = (cout,)
+            for part in ("weight", "bias", "running_mean", "running_var"):
+                shapes[f"bn{name}.{part}"] = (cout,)
+        shapes["fc.weight"] = (len(CLASSES), c3 * self.pooled_widths()[1])
+        shapes["fc.bias"] = (len(CLASSES),)
+        return shapes
+
+    def to_dict(self) -> dict:
+        return {
+            "type": self.image_type,
+            "rows": self.rows,
+            "width": self.width,
+            "downsampling": self.downsampling,
+            "beams": self.beams,
+            "max_range_m": self.max_range_m,
+            "fov_deg": self.fov_deg,
+        }
+
+    @classmethod
+    def from_dict(cls, raw: object) -> ModelSpec:
+        if not isinstance(raw, dict):
+            raise ModelError("model.json: 'image' must be an object")
+        try:
+            return cls(
+                rows=int(raw["rows"]),
+                width=int(raw["width"]),
+                downsampling=raw.get("downsampling", "stride"),
+                beams=int(raw.get("beams", 667)),
+                max_range_m=float(raw.get("max_range_m", 5.6)),
+                fov_deg=float(raw.get("fov_deg", 240.0)),
+            )
+        except (KeyError, TypeError, ValueError) as exc:
+            if isinstance(exc, ModelError):
+                raise
+            raise ModelError(f"model.json: bad 'image' field: {exc}") from None
+
+
+#: How pixels are made and fed, written into every model.json so a robot can check.
+PIXEL_MAPPING = {
+    "lidar_row": "round(255 * min(r, max_range_m) / max_range_m); +inf and NaN -> 255, -inf -> 0",
+    "compass_row": "round(255 * (1 - |wrap(beam_bearing - goal_bearing)| / 180))",
+    "input": "uint8 pixel values 0..255 as float, minus input_mean (MATLAB 'zerocenter')",
+}

@@ -1,0 +1,299 @@
+"""A cache of finished steps, keyed by their configuration, and the runner that fills it.
+
+A *step* is one unit of the reproduction (collect a data set, train a network,
+run one evaluation seed). Its key is a hash of its kind, its configuration and
+the keys of the steps it reads, so:
+
+* a step already in the cache is reused, never rerun;
+* changing one setting changes the keys of exactly the steps that depend on it
+  (and, through their keys, the steps downstream of them), so only those rerun;
+* a step is built in ``<kind>/.tmp-<key>/`` and renamed to ``<kind>/<key>/`` only
+  after its ``step.json`` is written: a kill at any point leaves either a
+  finished step or a temporary directory that the next run discards (collection
+  temporaries are resumed instead: a collection job resumes its own shards).
+
+Every decision is logged, one line each, to ``steps.log`` beside the cache:
+``<UTC time> ran|reused <kind> <key> <seconds> <name>``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import hashlib
+import json
+import os
+import shutil
+import time
+from collections.abc import Callable, Iterable, Mapping
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from multiprocessing import get_all_start_methods, get_context
+from pathlib import Path
+from typing import Any
+
+#: Bump to invalidate every cached step (a change in what a step writes).
+CACHE_VERSION = 1
+STEP_FILE = "step.json"
+LOG_FILE = "steps.log"
+TMP_PREFIX = ".tmp-"
+
+#: ``task(config, inputs, out, context) -> summary``: inputs are the finished
+#: output directories of the step's dependencies, in order.
+Task = Callable[[dict[str, Any], list[Path], Path, dict[str, Any]], dict[str, Any]]
+
+
+@dataclass(eq=False)
+class Step:
+    """One cached unit of work.
+
+    Attributes:
+        kind: which task runs it (``collect``, ``train``, ``evaluate``...).
+        name: a readable label for logs and reports (not part of the key).
+        config: JSON-able settings that decide the step's output.
+        deps: the steps whose outputs it reads.
+        inline: run it in the runner's own process (it spreads its own work).
+    """
+
+    kind: str
+    name: str
+    config: dict[str, Any]
+    deps: tuple[Step, ...] = ()
+    inline: bool = False
+    _key: str | None = field(default=None, init=False, repr=False)
+
+    @property
+    def key(self) -> str:
+        """Hash of kind, configuration and the dependencies' keys."""
+        if self._key is None:
+            payload = {
+                "version": CACHE_VERSION,
+                "kind": self.kind,
+                "config": self.config,
+                "inputs": [d.key for d in self.deps],
+            }
+            text = json.dumps(payload, sort_keys=True, separators=(",", ":"))
+            self._key = hashlib.sha256(text.encode()).hexdigest()[:16]
+        return self._key
+
+
+class StepCache:
+    """Finished steps under ``root/<kind>/<key>/``."""
+
+    def __init__(self, root: str | os.PathLike) -> None:
+        self.root = Path(root)
+
+    def path(self, step: Step) -> Path:
+        return self.root / step.kind / step.key
+
+    def temporary(self, step: Step) -> Path:
+        return self.root / step.kind / f"{TMP_PREFIX}{step.key}"
+
+    def is_done(self, step: Step) -> bool:
+        return (self.path(step) / STEP_FILE).is_file()
+
+    def info(self, step: Step) -> dict[str, Any]:
+        """The finished step's ``step.json``."""
+        return json.loads((self.path(step) / STEP_FILE).read_text())
+
+
+def execute(
+    task: Task, step_dict: dict[str, Any], root: str, inputs: list[str], context: dict
+) -> dict[str, Any]:
+    """Run one step into its temporary directory, then publish it by renaming.
+
+    Module-level (picklable) so worker processes can run it.
+    """
+    cache = StepCache(root)
+    kind, key = step_dict["kind"], step_dict["key"]
+    final = cache.root / kind / key
+    tmp = cache.root / kind / f"{TMP_PREFIX}{key}"
+    if tmp.exists() and not step_dict["resumable"]:
+        shutil.rmtree(tmp)
+    tmp.mkdir(parents=True, exist_ok=True)
+    started = time.perf_counter()
+    summary = task(step_dict["config"], [Path(p) for p in inputs], tmp, context)
+    seconds = time.perf_counter() - started
+    info = {
+        "kind": kind,
+        "key": key,
+        "name": step_dict["name"],
+        "config": step_dict["config"],
+        "inputs": step_dict["inputs"],
+        "summary": summary,
+        "seconds": round(seconds, 3),
+        "finished": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+    }
+    (tmp / STEP_FILE).write_text(json.dumps(info, indent=1, sort_keys=True) + "\n")
+    if final.exists():  # a stale half-published copy cannot exist: rename is atomic
+        shutil.rmtree(final)
+    os.replace(tmp, final)
+    return info
+
+
+def _worker_init() -> None:  # pragma: no cover - runs in worker processes
+    for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(name, "1")
+
+
+def _pool_context():
+    if "forkserver" in get_all_start_methods():
+        ctx = get_context("forkserver")
+        ctx.set_forkserver_preload(["selfnav.reproduce.tasks"])
+        return ctx
+    return get_context("spawn")
+
+
+@dataclass
+class RunStats:
+    """What one run of the runner did: keys ran and reused, per kind, and wall time."""
+
+    ran: list[Step] = field(default_factory=list)
+    reused: list[Step] = field(default_factory=list)
+    seconds: float = 0.0
+    step_seconds: dict[str, float] = field(default_factory=dict)
+
+    def count(self, which: str, kind: str | None = None) -> int:
+        steps = self.ran if which == "ran" else self.reused
+        return sum(1 for s in steps if kind is None or s.kind == kind)
+
+    def seconds_by_kind(self) -> dict[str, float]:
+        out: dict[str, float] = {}
+        for s in self.ran:
+            out[s.kind] = out.get(s.kind, 0.0) + self.step_seconds.get(s.key, 0.0)
+        return {k: round(v, 2) for k, v in out.items()}
+
+
+def _ordered(steps: Iterable[Step]) -> list[Step]:
+    """Every step and its dependencies, dependencies first, each once."""
+    seen: dict[str, Step] = {}
+
+    def visit(s: Step) -> None:
+        if s.key in seen:
+            return
+        for d in s.deps:
+            visit(d)
+        seen[s.key] = s
+
+    for s in steps:
+        visit(s)
+    return list(seen.values())
+
+
+class Runner:
+    """Runs steps that are not in the cache, in dependency order, on worker processes.
+
+    Args:
+        root: cache directory.
+        tasks: the function for each step kind.
+        workers: processes for non-inline steps (1: all in this process).
+        context: passed to every task (worker counts, backends: never part of a key).
+        log: where to append the one-line log of every step (``root/../steps.log``).
+        echo: called with each log line (e.g. ``print``).
+    """
+
+    def __init__(
+        self,
+        root: str | os.PathLike,
+        tasks: Mapping[str, Task],
+        workers: int = 1,
+        context: dict[str, Any] | None = None,
+        log: str | os.PathLike | None = None,
+        echo: Callable[[str], None] | None = None,
+    ) -> None:
+        self.cache = StepCache(root)
+        self.tasks = tasks
+        self.workers = max(1, int(workers))
+        self.context = dict(context or {})
+        self.log = Path(log) if log else self.cache.root.parent / LOG_FILE
+        self.echo = echo
+
+    def _record(self, what: str, step: Step, seconds: float = 0.0) -> None:
+        stamp = datetime.now(timezone.utc).isoformat(timespec="seconds")
+        line = f"{stamp} {what} {step.kind} {step.key} {seconds:.2f} {step.name}"
+        self.log.parent.mkdir(parents=True, exist_ok=True)
+        with self.log.open("a") as f:
+            f.write(line + "\n")
+        if self.echo is not None:
+            self.echo(line)
+
+    def _job(self, step: Step) -> tuple:
+        if step.kind not in self.tasks:
+            raise ValueError(f"no task for step kind {step.kind!r}")
+        step_dict = {
+            "kind": step.kind,
+            "key": step.key,
+            "name": step.name,
+            "config": step.config,
+            "inputs": [d.key for d in step.deps],
+            "resumable": step.inline,
+        }
+        inputs = [str(self.cache.path(d)) for d in step.deps]
+        return (self.tasks[step.kind], step_dict, str(self.cache.root), inputs, self.context)
+
+    @contextlib.contextmanager
+    def _locked(self):
+        self.cache.root.mkdir(parents=True, exist_ok=True)
+        with (self.cache.root / ".lock").open("w") as handle:
+            try:
+                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                raise ValueError(
+                    f"{self.cache.root}: another reproduction is running in this directory"
+                ) from None
+            yield
+
+    def run(self, steps: Iterable[Step]) -> RunStats:
+        """Make sure every step (and what it depends on) is in the cache."""
+        started = time.perf_counter()
+        stats = RunStats()
+        with self._locked():
+            order = _ordered(steps)
+            todo = []
+            for s in order:
+                if self.cache.is_done(s):
+                    stats.reused.append(s)
+                    self._record("reused", s)
+                else:
+                    todo.append(s)
+            # Inline steps (collection) spread their own work: run them first, alone.
+            for s in [s for s in todo if s.inline]:
+                info = execute(*self._job(s))
+                self._finish(s, info, stats)
+            pooled = [s for s in todo if not s.inline]
+            if self.workers == 1 or len(pooled) <= 1:
+                for s in pooled:
+                    self._finish(s, execute(*self._job(s)), stats)
+            else:
+                self._run_pool(pooled, stats)
+        stats.seconds = time.perf_counter() - started
+        return stats
+
+    def _finish(self, step: Step, info: dict, stats: RunStats) -> None:
+        stats.ran.append(step)
+        stats.step_seconds[step.key] = float(info["seconds"])
+        self._record("ran", step, float(info["seconds"]))
+
+    def _run_pool(self, steps: list[Step], stats: RunStats) -> None:
+        _worker_init()  # children inherit the environment
+        waiting = list(steps)
+        running: dict[Future, Step] = {}
+        with ProcessPoolExecutor(self.workers, mp_context=_pool_context()) as pool:
+            try:
+                while waiting or running:
+                    ready = [s for s in waiting if all(self.cache.is_done(d) for d in s.deps)]
+                    for s in ready:
+                        waiting.remove(s)
+                        running[pool.submit(execute, *self._job(s))] = s
+                    if not running:
+                        names = ", ".join(s.name for s in waiting)
+                        raise RuntimeError(f"steps whose inputs never finished: {names}")
+                    done, _ = wait(running, return_when=FIRST_COMPLETED)
+                    for future in done:
+                        step = running.pop(future)
+                        self._finish(step, future.result(), stats)
+            except BaseException:
+                for future in running:
+                    future.cancel()
+                raise

@@ -1,0 +1,163 @@
+"""What each kind of reproduction step does: collect records, train a network, run one evaluation.
+
+Every task reads only its configuration and its inputs' directories and writes
+only into ``out`` (a temporary directory the runner publishes), so it can run in
+any process and its output depends on nothing else. ``context`` carries how to
+run (workers, backend), never what to compute.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from selfnav.reproduce.steps import Task
+from selfnav.world import World
+
+MODEL_DIR = "model"
+RUN_FILE = "run.json"
+TRAJECTORY_FILE = "trajectory.npz"
+
+
+@lru_cache(maxsize=4)
+def world_for(seed: int) -> World:
+    """The default arena of a seed (generated once per process)."""
+    return World.generate(seed=seed)
+
+
+def collect_task(config: dict[str, Any], inputs: list[Path], out: Path, context: dict) -> dict:
+    """Collect records into ``out/`` (resuming the shards a killed run left there)."""
+    from selfnav.collection.job import CollectConfig, collect
+    from selfnav.records import read_manifest
+
+    options = dict(config)
+    world = world_for(int(options.pop("world_seed")))
+    job = CollectConfig(**options)
+    resume = read_manifest(out) is not None
+    summary = collect(
+        world,
+        job,
+        out,
+        workers=int(context.get("workers", 1)),
+        resume=resume,
+        backend=str(context.get("backend", "local")),
+        progress=bool(context.get("progress", False)),
+    )
+    return {
+        "good": summary.good,
+        "records": summary.records,
+        "chunks": summary.chunks,
+        "resumed_chunks": summary.resumed,
+        "folders": summary.folders,
+        "counts": summary.counts,
+    }
+
+
+def _fill_empty_folders(index, quotas: dict[str, int]) -> tuple[dict[str, int], list[str]]:
+    """Move the quota of folders with no record at all to the same decision's other folders.
+
+    ``build_training_set`` refuses a folder with a quota and nothing to augment
+    from; a small expert collection can leave e.g. ``S_STRAIGHT`` empty (the
+    expert seldom drives straight while facing away from the goal). The images
+    per decision stay as asked; the move is reported.
+    """
+    from selfnav.datasets import DECISIONS, SECTORS, folder_name
+
+    present = set(np.char.add(np.char.add(index.sector.astype(str), "_"), index.decision))
+    quotas = dict(quotas)
+    moved = []
+    for decision in DECISIONS:
+        names = [folder_name(s, decision) for s in SECTORS]
+        empty = [n for n in names if quotas.get(n, 0) and n not in present]
+        full = [n for n in names if n in present]
+        if not empty or not full:
+            continue
+        spare = sum(quotas.pop(n) for n in empty)
+        for n in empty:
+            quotas[n] = 0
+        base, extra = divmod(spare, len(full))
+        for i, n in enumerate(full):
+            quotas[n] = quotas.get(n, 0) + base + (1 if i < extra else 0)
+        moved.extend(empty)
+    return quotas, moved
+
+
+def train_task(config: dict[str, Any], inputs: list[Path], out: Path, context: dict) -> dict:
+    """Draw the training set from the input records and train one network into ``out/model``."""
+    from selfnav.datasets import build_training_set, folder_quotas, open_records
+    from selfnav.model.spec import ModelSpec
+    from selfnav.training import profile, train_and_save
+
+    (records_dir,) = inputs
+    spec = ModelSpec.from_image_type(config["image"], downsampling=config["downsampling"])
+    source = config["source"]
+    index = open_records(records_dir, (source,))
+    quotas = folder_quotas(config["kind"], config["bias_percent"], config["per_decision"])
+    quotas, moved = _fill_empty_folders(index, quotas)
+    data = build_training_set(
+        index,
+        rows=spec.rows,
+        kind=config["kind"],
+        bias_percent=config["bias_percent"],
+        per_decision=config["per_decision"],
+        seed=config["seed"],
+        sources=(source,),
+        downsampling=config["downsampling"],
+        quotas=quotas,
+    )
+    del index
+    train_config = profile(config["train_profile"], **config["train_overrides"])
+    model = train_and_save(
+        data,
+        spec,
+        out / MODEL_DIR,
+        train_config,
+        extra_metadata={"reproduce": {"empty_folders_moved": moved, "name": config["name"]}},
+    )
+    meta = json.loads((model / "model.json").read_text())
+    t = meta["training"]
+    return {
+        "images": len(data),
+        "augmented": int(data.augmented.sum()),
+        "empty_folders_moved": moved,
+        "counts": data.counts,
+        "final_train_accuracy": t["final_train_accuracy"],
+        "final_val_accuracy": t["final_val_accuracy"],
+        "train_seconds": t["seconds"],
+    }
+
+
+def evaluate_task(config: dict[str, Any], inputs: list[Path], out: Path, context: dict) -> dict:
+    """One seed of the paper's protocol on one world; writes run.json and trajectory.npz."""
+    from selfnav.evaluation import UNSEEN_WORLD_SEED, run_one
+
+    controller = config["controller"]
+    if controller == "cnn":
+        (trained,) = inputs
+        controller = str(trained / MODEL_DIR)
+    options = dict(config["options"])
+    world_index = int(config.get("world", 0))
+    world_seed = int(config["world_seed"]) if world_index == 0 else UNSEEN_WORLD_SEED + world_index
+    world = world_for(world_seed)
+    result = run_one(
+        controller,
+        options,
+        world,
+        int(config["seed"]),
+        int(config["decisions"]),
+        float(config.get("goal_bearing_deg", 0.0)),
+    )
+    run = {"world_id": world.world_id, "seed": result.seed, **result.metrics.to_dict()}
+    (out / RUN_FILE).write_text(json.dumps(run, indent=1, sort_keys=True) + "\n")
+    # The scans would make each run tens of MB; the path is what the figures need.
+    slim = dataclasses.replace(result.trajectory, scans=np.empty((0, 0), np.float32))
+    slim.save(out / TRAJECTORY_FILE)
+    return {"seconds_driving": round(result.seconds, 3)}
+
+
+TASKS: dict[str, Task] = {"collect": collect_task, "train": train_task, "evaluate": evaluate_task}

@@ -1,0 +1,306 @@
+"""Training the CNN on a training set (SPEC section 7), and the curves of the paper's Figure A2.
+
+The paper profile is MATLAB's ``trainingOptions('sgdm')`` as the paper used it:
+learning rate 1e-4, 20 epochs, momentum 0.9, mini-batch 128, 25 % held out for
+validation, and MATLAB's defaults the paper did not change: L2 regularisation
+1e-4, the last partial mini-batch of each epoch dropped. We shuffle every epoch
+(MATLAB's default is once) and validate once per epoch (MATLAB: every 50
+iterations, which costs more than the training itself on 2 cores).
+
+Determinism: ``torch.manual_seed(seed)``, ``torch.use_deterministic_algorithms``
+and a fixed thread count; the same set, seed and threads give bit-identical
+weights. PyTorch is imported only when training runs.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import time
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from selfnav.datasets import TrainingSet
+from selfnav.model.spec import ModelSpec
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """How to train.
+
+    Attributes:
+        learning_rate: SGD step size.
+        epochs: passes over the training part.
+        momentum: SGD momentum.
+        batch_size: images per mini-batch.
+        validation_fraction: share of the set held out, 0..1 (exclusive of 1).
+        weight_decay: L2 regularisation (MATLAB's default 1e-4).
+        threads: torch intra-op threads; results are reproducible for a fixed count.
+            One by default: this network's operations are so small that a second
+            thread gains little, and on a shared machine OpenMP threads spinning at
+            barriers made 2-thread training 5-10x slower than 1 thread.
+        seed: initial weights, split and shuffling.
+    """
+
+    learning_rate: float = 1e-4
+    epochs: int = 20
+    momentum: float = 0.9
+    batch_size: int = 128
+    validation_fraction: float = 0.25
+    weight_decay: float = 1e-4
+    threads: int = 1
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if not (self.learning_rate > 0 and math.isfinite(self.learning_rate)):
+            raise ValueError(f"learning_rate must be > 0, got {self.learning_rate}")
+        if self.epochs <= 0 or self.batch_size <= 0 or self.threads <= 0:
+            raise ValueError("epochs, batch_size and threads must be > 0")
+        if not 0 <= self.momentum < 1:
+            raise ValueError(f"momentum must be in [0, 1), got {self.momentum}")
+        if not 0 <= self.validation_fraction < 1:
+            raise ValueError(
+                f"validation_fraction must be in [0, 1), got {self.validation_fraction}"
+            )
+
+
+#: Named profiles: ``paper`` (the default) and ``quick`` (smoke tests, demos).
+PROFILES = {
+    "paper": TrainConfig(),
+    "quick": TrainConfig(learning_rate=1e-2, epochs=3, batch_size=64),
+}
+
+
+def profile(name: str, **overrides: Any) -> TrainConfig:
+    """A named profile with some fields replaced (``None`` values are ignored)."""
+    if name not in PROFILES:
+        raise ValueError(
+            f"unknown training profile {name!r}: expected one of {', '.join(PROFILES)}"
+        )
+    return replace(PROFILES[name], **{k: v for k, v in overrides.items() if v is not None})
+
+
+@dataclass
+class TrainResult:
+    """What training produced: the tensors to save, the curves and a summary."""
+
+    tensors: dict[str, np.ndarray]
+    curves: list[dict[str, float | int | None]]
+    summary: dict[str, Any]
+
+
+def train(
+    data: TrainingSet,
+    spec: ModelSpec,
+    config: TrainConfig | None = None,
+    progress: bool = False,
+) -> TrainResult:
+    """Train a fresh network on ``data``; returns weights, per-iteration curves and a summary."""
+    import torch
+    from torch import nn
+    from tqdm.auto import tqdm
+
+    from selfnav.model.torch_net import SelfNavCNN
+
+    config = config or TrainConfig()
+    if data.images.shape[1:] != (spec.rows, spec.width):
+        raise ValueError(
+            f"training images have shape {data.images.shape[1:]}, "
+            f"but the model is {spec.image_type}"
+        )
+    n = len(data)
+    n_val = int(round(n * config.validation_fraction))
+    if n - n_val < config.batch_size:
+        raise ValueError(
+            f"{n - n_val} training images is less than one mini-batch of {config.batch_size}"
+        )
+    previous_threads = torch.get_num_threads()
+    torch.set_num_threads(config.threads)
+    previous_det = torch.are_deterministic_algorithms_enabled()
+    torch.use_deterministic_algorithms(True)
+    try:
+        torch.manual_seed(config.seed)
+        rng = np.random.default_rng(config.seed)
+        order = rng.permutation(n)
+        val_idx, train_idx = order[:n_val], order[n_val:]
+        images = torch.from_numpy(np.ascontiguousarray(data.images))
+        labels = torch.from_numpy(data.labels.astype(np.int64))
+        x_train, y_train = images[train_idx], labels[train_idx]
+        x_val, y_val = images[val_idx], labels[val_idx]
+        net = SelfNavCNN(spec).to(memory_format=torch.channels_last)  # type: ignore[call-overload]
+        with torch.no_grad():
+            net.input_mean.copy_(x_train.float().mean(dim=0))
+        # Centre once instead of every batch: forward() would do the same subtraction.
+        mean = net.input_mean
+        xc_train = x_train.float() - mean
+        xc_val = x_val.float() - mean
+        opt = torch.optim.SGD(
+            net.parameters(),
+            lr=config.learning_rate,
+            momentum=config.momentum,
+            weight_decay=config.weight_decay,
+            foreach=True,
+        )
+        loss_fn = nn.CrossEntropyLoss()
+        per_epoch = len(train_idx) // config.batch_size
+        gen = torch.Generator().manual_seed(config.seed)
+        curves: list[dict[str, float | int | None]] = []
+        started = time.perf_counter()
+        bar = tqdm(
+            total=per_epoch * config.epochs,
+            desc="training",
+            unit="it",
+            disable=not progress,
+            mininterval=0.5,
+        )
+        iteration = 0
+        for epoch in range(1, config.epochs + 1):
+            net.train()
+            perm = torch.randperm(len(train_idx), generator=gen)
+            for b in range(per_epoch):
+                idx = perm[b * config.batch_size : (b + 1) * config.batch_size]
+                xb, yb = xc_train[idx], y_train[idx]
+                out = net.forward_centred(xb)
+                loss = loss_fn(out, yb)
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                opt.step()
+                iteration += 1
+                acc = float((out.argmax(1) == yb).float().mean())
+                curves.append(
+                    {
+                        "iteration": iteration,
+                        "epoch": epoch,
+                        "train_loss": float(loss.detach()),
+                        "train_accuracy": acc,
+                        "val_loss": None,
+                        "val_accuracy": None,
+                    }
+                )
+                bar.update(1)
+            if n_val:
+                val_loss, val_acc = _evaluate(net, xc_val, y_val, loss_fn)
+                curves[-1]["val_loss"], curves[-1]["val_accuracy"] = val_loss, val_acc
+                bar.set_postfix(epoch=epoch, val_acc=f"{val_acc:.3f}")
+        bar.close()
+        elapsed = time.perf_counter() - started
+        net.eval()
+        tensors = net.tensors()
+    finally:
+        torch.set_num_threads(previous_threads)
+        torch.use_deterministic_algorithms(previous_det)
+    last_val = [c for c in curves if c["val_accuracy"] is not None]
+    tail = curves[-per_epoch:]
+    summary = {
+        "config": asdict(config),
+        "train_images": int(len(train_idx)),
+        "validation_images": int(n_val),
+        "iterations": iteration,
+        "seconds": round(elapsed, 2),
+        "final_train_accuracy": float(np.mean([c["train_accuracy"] for c in tail])),
+        "final_train_loss": float(np.mean([c["train_loss"] for c in tail])),
+        "final_val_accuracy": last_val[-1]["val_accuracy"] if last_val else None,
+        "final_val_loss": last_val[-1]["val_loss"] if last_val else None,
+    }
+    return TrainResult(tensors, curves, summary)
+
+
+def _evaluate(net, x, y, loss_fn, batch: int = 8192) -> tuple[float, float]:
+    import torch
+
+    net.eval()
+    total_loss, correct = 0.0, 0
+    with torch.no_grad():
+        for i in range(0, len(y), batch):
+            out = net.forward_centred(x[i : i + batch])
+            total_loss += float(loss_fn(out, y[i : i + batch])) * len(out)
+            correct += int((out.argmax(1) == y[i : i + batch]).sum())
+    net.train()
+    return total_loss / len(y), correct / len(y)
+
+
+CURVE_FIELDS = ("iteration", "epoch", "train_loss", "train_accuracy", "val_loss", "val_accuracy")
+
+
+def write_curves_csv(curves: list[dict], path: str | Path) -> Path:
+    """Per-iteration training loss/accuracy and per-epoch validation, one row per iteration."""
+    path = Path(path)
+    with path.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=CURVE_FIELDS)
+        w.writeheader()
+        for row in curves:
+            w.writerow({k: ("" if row[k] is None else row[k]) for k in CURVE_FIELDS})
+    return path
+
+
+def read_curves_csv(path: str | Path) -> list[dict]:
+    """Curves written by :func:`write_curves_csv`, blanks as ``None``."""
+    with Path(path).open() as f:
+        return [
+            {k: (None if v == "" else float(v)) for k, v in row.items()}
+            for row in csv.DictReader(f)
+        ]
+
+
+def plot_curves(curves: list[dict], path: str | Path, title: str = "training progress") -> Path:
+    """Accuracy and loss against iteration, training and validation: the paper's Figure A2."""
+    from selfnav.plots import new_figure, save_png
+
+    it = np.array([c["iteration"] for c in curves], dtype=float)
+    fig = new_figure((8, 6))
+    ax_acc, ax_loss = fig.subplots(2, 1, sharex=True)
+    k = max(1, len(it) // 100)
+    kernel = np.ones(k) / k
+    for ax, key, label in ((ax_acc, "accuracy", "accuracy"), (ax_loss, "loss", "loss")):
+        raw = np.array([c[f"train_{key}"] for c in curves], dtype=float)
+        ax.plot(it, raw, color="tab:blue", alpha=0.25, lw=0.5)
+        if len(raw) >= k:
+            ax.plot(
+                it[k - 1 :],
+                np.convolve(raw, kernel, mode="valid"),
+                color="tab:blue",
+                label="training (smoothed)",
+            )
+        val = [(c["iteration"], c[f"val_{key}"]) for c in curves if c[f"val_{key}"] is not None]
+        if val:
+            vi, vv = zip(*val, strict=True)
+            ax.plot(vi, vv, "o--", color="black", ms=3, label="validation")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+        ax.legend(loc="best", fontsize=8)
+    ax_acc.set_ylim(0, 1)
+    ax_loss.set_xlabel("iteration")
+    ax_acc.set_title(title, fontsize=9)
+    return save_png(fig, path)
+
+
+def train_and_save(
+    data: TrainingSet,
+    spec: ModelSpec,
+    out: str | Path,
+    config: TrainConfig | None = None,
+    progress: bool = False,
+    extra_metadata: dict[str, Any] | None = None,
+) -> Path:
+    """Train, then write the model directory: weights, model.json, curves.csv, curves.png."""
+    from selfnav.model.store import save_model
+
+    config = config or TrainConfig()
+    result = train(data, spec, config, progress)
+    out = Path(out)
+    meta = {
+        "seed": config.seed,
+        "training": {**result.summary, "set": data.summary},
+        **(extra_metadata or {}),
+    }
+    save_model(out, spec, result.tensors, meta)
+    write_curves_csv(result.curves, out / "curves.csv")
+    plot_curves(
+        result.curves,
+        out / "curves.png",
+        title=f"{spec.image_type} CNN, {data.summary.get('kind', '')} set, seed {config.seed}",
+    )
+    return out

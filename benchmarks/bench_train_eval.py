@@ -31,6 +31,7 @@ from selfnav.controllers.cnn import CNNController
 from selfnav.datasets import TrainingSet
 from selfnav.images import scan_to_image
 from selfnav.model import ModelSpec
+from selfnav.model.onnx import OnnxNet, export_onnx
 from selfnav.rollout import drive
 from selfnav.training import profile, train, train_and_save
 
@@ -103,6 +104,16 @@ def main() -> None:
         print(
             f"numpy decide() from 667 ranges (image + checks + forward): "
             f"median {statistics.median(decide):.1f} us"
+        )
+        onnx_file = export_onnx(controller.model, Path(tmp) / "m.onnx")
+        onnx_net = OnnxNet(onnx_file)
+        onnx_forward = [
+            t / n * 1e6
+            for t in timeit.repeat(lambda: onnx_net.probabilities(image), number=n, repeat=7)
+        ]
+        print(
+            f"onnxruntime batch-1 forward pass (1 thread): "
+            f"median {statistics.median(onnx_forward):.1f} us"
         )
 
         evals = []

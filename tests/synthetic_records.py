@@ -11,31 +11,9 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
-import pyarrow.parquet as pq
 
-from selfnav import Simulator, World
+from selfnav import Simulator, World, records
 from selfnav.frames import sector_of, yaw_to_bearing_deg
-
-BEAMS = 667
-SCHEMA = pa.schema(
-    [
-        ("ranges", pa.list_(pa.float32(), BEAMS)),
-        ("x", pa.float64()),
-        ("y", pa.float64()),
-        ("yaw", pa.float64()),
-        ("bearing_deg", pa.float64()),
-        ("goal_bearing_deg", pa.float64()),
-        ("sector", pa.string()),
-        ("decision", pa.string()),
-        ("label", pa.string()),
-        ("source", pa.string()),
-        ("world_id", pa.string()),
-        ("seed", pa.int64()),
-        ("episode", pa.int64()),
-        ("step", pa.int64()),
-        ("format", pa.string()),
-    ]
-)
 
 
 def make_records(
@@ -52,36 +30,27 @@ def make_records(
             poses.append(p)
     poses = np.array(poses)
     scans = sim.scan_many(poses).astype(np.float32)
-    rows = []
-    names = {1: "STRAIGHT", 2: "LEFT", 3: "RIGHT"}
-    for d in (1, 2, 3):
-        _, hit, _ = sim.step_many(poses, np.full(len(poses), d))
-        for i, pose in enumerate(poses):
-            bearing = float(yaw_to_bearing_deg(pose[2]))
-            rows.append(
-                {
-                    "ranges": scans[i],
-                    "x": pose[0],
-                    "y": pose[1],
-                    "yaw": pose[2],
-                    "bearing_deg": bearing,
-                    "goal_bearing_deg": 0.0,
-                    "sector": sector_of(bearing).value,
-                    "decision": names[d],
-                    "label": "bad" if hit[i] else "good",
-                    "source": source,
-                    "world_id": world.world_id,
-                    "seed": seed,
-                    "episode": 0,
-                    "step": i,
-                    "format": "selfnav-records/1",
-                }
-            )
-    columns = {name: [r[name] for r in rows] for name in SCHEMA.names}
-    columns["ranges"] = pa.FixedSizeListArray.from_arrays(
-        pa.array(np.concatenate([r["ranges"] for r in rows]), pa.float32()), BEAMS
+    bearings = yaw_to_bearing_deg(poses[:, 2])
+    n = len(poses)
+    hits = [sim.step_many(poses, np.full(n, d))[1] for d in (1, 2, 3)]
+    return records.make_table(
+        {
+            "ranges": np.tile(scans, (3, 1)),
+            "x": np.tile(poses[:, 0], 3),
+            "y": np.tile(poses[:, 1], 3),
+            "yaw": np.tile(poses[:, 2], 3),
+            "bearing_deg": np.tile(bearings, 3),
+            "goal_bearing_deg": 0.0,
+            "sector": [sector_of(b).value for b in bearings] * 3,
+            "decision": [name for name in records.DECISIONS for _ in range(n)],
+            "label": np.where(np.concatenate(hits), "bad", "good").tolist(),
+            "source": source,
+            "world_id": world.world_id,
+            "seed": np.full(3 * n, seed),
+            "episode": np.zeros(3 * n, dtype=np.int64),
+            "step": np.tile(np.arange(n), 3),
+        }
     )
-    return pa.table(columns, schema=SCHEMA)
 
 
 def write_records(directory: Path, table: pa.Table, shards: int = 2) -> Path:
@@ -90,5 +59,5 @@ def write_records(directory: Path, table: pa.Table, shards: int = 2) -> Path:
     bounds = np.linspace(0, len(table), shards + 1).astype(int)
     for k in range(shards):
         part = table.slice(bounds[k], bounds[k + 1] - bounds[k])
-        pq.write_table(part, directory / f"part-{k:05d}.parquet")
+        records.write_shard(directory, part, f"part-{k:05d}")
     return directory

@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from selfnav.controllers.scan import checked_ranges
 from selfnav.decision import Decision
 from selfnav.frames import heading_offset_deg
 from selfnav.lidar import LidarConfig
@@ -37,11 +38,7 @@ class GreedyController:
     def decide(
         self, ranges: NDArray[np.float64], bearing_deg: float, goal_bearing_deg: float = 0.0
     ) -> Decision:
-        r = np.asarray(ranges, dtype=np.float64)
-        if r.shape != (self.lidar.beams,):
-            raise ValueError(f"ranges must have shape ({self.lidar.beams},), got {r.shape}")
-        r = np.where(np.isnan(r) | (r == np.inf), self.lidar.max_range_m, r)
-        r = np.where(r == -np.inf, 0.0, r)
+        r = checked_ranges(ranges, self.lidar, bearing_deg, goal_bearing_deg)
         clearance = {d: float(r[cone].min()) for d, cone in self._cones.items()}
         safe = [d for d, c in clearance.items() if c >= self.clear_m]
         if not safe:

@@ -30,10 +30,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         "evaluate",
         help="run the paper's evaluation protocol for a controller",
         description="Start at the initial zone, make --decisions moves with resets on collision "
-        "or at the goal end, for each seed; CONTROLLER is a model directory or one of expert, "
-        "greedy, potential-field, random, vfh.",
+        "or at the goal end, for each seed; CONTROLLER is a model directory, an exported "
+        ".onnx file, or one of expert, greedy, potential-field, random, vfh.",
     )
-    p.add_argument("controller", metavar="CONTROLLER", help="model directory or controller name")
+    p.add_argument(
+        "controller", metavar="CONTROLLER", help="model directory, .onnx file, or controller name"
+    )
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory")
     p.add_argument("--output-bias", type=finite, metavar="X", help="CNN output bias x (0..0.25)")
     p.add_argument("--decisions", type=positive_int, default=9999, help="moves per run (9999)")

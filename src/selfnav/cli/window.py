@@ -45,7 +45,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     watch.add_argument(
         "--controller",
         default="greedy",
-        help="controller to watch live: a name or a model directory",
+        help="controller to watch live: a name, a model directory or an .onnx file",
     )
     watch.add_argument("--decisions", type=positive_int, default=500)
     watch.add_argument("--world", type=Path, metavar="W.json", help="world (default arena)")

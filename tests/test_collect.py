@@ -397,7 +397,8 @@ def test_resume_after_kill_9_gives_the_uninterrupted_records(tmp_path, default_w
     world_file = tmp_path / "world.json"
     default_world.save(world_file)
     out = tmp_path / "killed"
-    args = ["--good", "10000", "--chunk-good", "500", "--world", str(world_file), "--quiet"]
+    # 80 chunks: far more than the two shards awaited before the kill, on any machine.
+    args = ["--good", "40000", "--chunk-good", "500", "--world", str(world_file), "--quiet"]
     main = "import sys; from selfnav.cli import main; sys.exit(main(sys.argv[1:]))"
     cmd = [sys.executable, "-c", main, "collect", *args, "--out", str(out)]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
@@ -409,8 +410,8 @@ def test_resume_after_kill_9_gives_the_uninterrupted_records(tmp_path, default_w
     proc.wait()
     proc.stderr.close()
     written = len(list(out.glob("part-*.parquet")))
-    assert 2 <= written < 20
-    config = CollectConfig(good=10000, chunk_good=500)
+    assert 2 <= written < 80
+    config = CollectConfig(good=40000, chunk_good=500)
     summary = collect(default_world, config, out, resume=True)
     assert summary.resumed >= 2
     collect(default_world, config, tmp_path / "whole")

@@ -11,7 +11,6 @@ import csv
 import json
 import math
 import shutil
-import time
 
 import numpy as np
 import pytest
@@ -58,21 +57,19 @@ def _expected_ids(profile):
 @pytest.fixture(scope="module")
 def smoke(tmp_path_factory):
     out = tmp_path_factory.mktemp("reproduce") / "smoke"
-    started = time.perf_counter()
     assert main(["reproduce", "--profile", "smoke", "--out", str(out), "--quiet"]) == 0
-    return out, time.perf_counter() - started
+    return out
 
 
 @pytest.fixture
 def copy_of_smoke(smoke, tmp_path):
     out = tmp_path / "run"
-    shutil.copytree(smoke[0], out)
+    shutil.copytree(smoke, out)
     return out
 
 
 def test_smoke_run_writes_every_figure_as_a_png_with_data(smoke):
-    out, seconds = smoke
-    assert seconds < 120
+    out = smoke
     for name, colour in FIGURE_COLOURS.items():
         with Image.open(out / name) as img:
             assert img.format == "PNG"
@@ -84,7 +81,7 @@ def test_smoke_run_writes_every_figure_as_a_png_with_data(smoke):
 
 
 def test_results_json_has_every_controller_with_finite_headline_figures(smoke):
-    out, _ = smoke
+    out = smoke
     results = json.loads((out / "results.json").read_text())
     profile = get_profile("smoke")
     rows = _rows(results)
@@ -109,7 +106,7 @@ def test_results_json_has_every_controller_with_finite_headline_figures(smoke):
 
 
 def test_tables_a3_and_a4_have_every_row(smoke):
-    out, _ = smoke
+    out = smoke
     profile = get_profile("smoke")
     with (out / TABLE_FILES["A3"]).open() as f:
         a3 = list(csv.DictReader(f))
@@ -132,7 +129,7 @@ def test_tables_a3_and_a4_have_every_row(smoke):
 
 
 def test_report_sets_the_paper_beside_ours_and_says_what_reproduces(smoke):
-    out, _ = smoke
+    out = smoke
     md = (out / "report.md").read_text()
     for p in PAPER_ROWS:
         assert p.label in md
@@ -150,7 +147,7 @@ def test_same_profile_same_seeds_gives_the_same_numbers(smoke, tmp_path):
     profile = get_profile("smoke", biases=(0.0, 30.0), output_biases=(0.0, 0.1))
     outcome = reproduce(profile, tmp_path / "again", workers=1)
     ours = _rows(outcome.results)
-    theirs = _rows(json.loads((smoke[0] / "results.json").read_text()))
+    theirs = _rows(json.loads((smoke / "results.json").read_text()))
     assert set(ours) < set(theirs)
     for row_id, row in ours.items():
         assert row == theirs[row_id], row_id

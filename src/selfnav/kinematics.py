@@ -102,6 +102,10 @@ class RobotConfig:
             [kind, self.bumper_radius_m, self.bumper_length_m / 2, self.bumper_width_m / 2]
         )
 
+    def turns_deg(self) -> dict[Decision, float]:
+        """Heading change of each decision's move, degrees CCW (LEFT +20.4 by default)."""
+        return {d: math.degrees(m.angular_rad) for d, m in self.moves.items()}
+
     def move_table(self) -> NDArray[np.float64]:
         """Moves as a (4, 2) array indexed by decision number (row 0 unused), for kernels."""
         table = np.zeros((4, 2), dtype=np.float64)

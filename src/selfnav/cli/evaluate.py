@@ -12,17 +12,7 @@ import argparse
 import os
 from pathlib import Path
 
-from selfnav.cli.args import finite, positive_int
-
-
-def _non_negative_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {value}")
-    return value
+from selfnav.cli.args import finite, non_negative_int, positive_int
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -44,7 +34,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--world-seed", type=int, default=0, help="default arena's seed (0)")
     p.add_argument(
         "--unseen-worlds",
-        type=_non_negative_int,
+        type=non_negative_int,
         default=0,
         metavar="K",
         help="also on K new worlds",

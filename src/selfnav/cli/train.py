@@ -12,29 +12,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from selfnav.cli.args import positive_int
+from selfnav.cli.args import percent, positive_float, positive_int
 
 SOURCES = ("unsupervised", "expert", "human", "policy")
-
-
-def _bias(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a percentage 0..100, got {text!r}") from None
-    if not 0 <= value <= 100:
-        raise argparse.ArgumentTypeError(f"bias must be in 0..100 (percent), got {value:g}")
-    return value
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}")
-    return value
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -48,7 +28,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("data", type=Path, metavar="DATA", help="directory of Parquet records")
     p.add_argument("--image", choices=("1x67", "2x67"), required=True, help="image type")
     p.add_argument("--out", type=Path, required=True, metavar="MODEL", help="model directory")
-    p.add_argument("--bias", type=_bias, metavar="B", help="biased set: percent from goal sectors")
+    p.add_argument(
+        "--bias", type=percent, metavar="B", help="biased set: percent from goal sectors"
+    )
     p.add_argument(
         "--source", choices=SOURCES, default="unsupervised", help="records to use (unsupervised)"
     )
@@ -64,7 +46,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--downsampling", choices=("stride", "min"), default="stride")
     p.add_argument("--epochs", type=positive_int, help="override the profile's epochs")
-    p.add_argument("--learning-rate", type=_positive_float, help="override the learning rate")
+    p.add_argument("--learning-rate", type=positive_float, help="override the learning rate")
     p.add_argument("--batch-size", type=positive_int, help="override the mini-batch size")
     p.add_argument(
         "--threads", type=positive_int, default=1, help="torch threads (1: fastest when shared)"

@@ -110,6 +110,31 @@ class RawRecords:
 
 
 @njit(cache=True)
+def _emit(
+    ring_pose,
+    ring_dec,
+    j,
+    good,
+    episode,
+    step,
+    out_pose,
+    out_dec,
+    out_good,
+    out_episode,
+    out_step,
+    row,
+):  # pragma: no cover - compiled
+    """Write ring slot ``j`` (a decision point and the option taken there) as output ``row``."""
+    out_pose[row, 0] = ring_pose[j, 0]
+    out_pose[row, 1] = ring_pose[j, 1]
+    out_pose[row, 2] = ring_pose[j, 2]
+    out_dec[row] = ring_dec[j]
+    out_good[row] = good
+    out_episode[row] = episode
+    out_step[row] = step
+
+
+@njit(cache=True)
 def _walk(
     rng,
     polygons,
@@ -196,13 +221,20 @@ def _walk(
             # Every point before c is confirmed, and c >= n - horizon: c is the target.
             j = c % width
             if record_bad:
-                out_pose[rows, 0] = ring_pose[j, 0]
-                out_pose[rows, 1] = ring_pose[j, 1]
-                out_pose[rows, 2] = ring_pose[j, 2]
-                out_dec[rows] = ring_dec[j]
-                out_good[rows] = False
-                out_episode[rows] = state[_EPISODE]
-                out_step[rows] = c
+                _emit(
+                    ring_pose,
+                    ring_dec,
+                    j,
+                    False,
+                    state[_EPISODE],
+                    c,
+                    out_pose,
+                    out_dec,
+                    out_good,
+                    out_episode,
+                    out_step,
+                    rows,
+                )
                 rows += 1
             counts[_BAD] += 1
             state[_N] = c
@@ -216,14 +248,20 @@ def _walk(
             ring_tried[k] = 0
             state[_N] = n
             if n - c > horizon:  # decisions c .. c + horizon all executed: c is good
-                j = c % width
-                out_pose[rows, 0] = ring_pose[j, 0]
-                out_pose[rows, 1] = ring_pose[j, 1]
-                out_pose[rows, 2] = ring_pose[j, 2]
-                out_dec[rows] = ring_dec[j]
-                out_good[rows] = True
-                out_episode[rows] = state[_EPISODE]
-                out_step[rows] = c
+                _emit(
+                    ring_pose,
+                    ring_dec,
+                    c % width,
+                    True,
+                    state[_EPISODE],
+                    c,
+                    out_pose,
+                    out_dec,
+                    out_good,
+                    out_episode,
+                    out_step,
+                    rows,
+                )
                 rows += 1
                 state[_GOOD] += 1
                 state[_C] = c + 1

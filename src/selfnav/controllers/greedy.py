@@ -12,10 +12,8 @@ from numpy.typing import NDArray
 from selfnav.controllers.scan import checked_ranges
 from selfnav.decision import Decision
 from selfnav.frames import heading_offset_deg
+from selfnav.kinematics import RobotConfig
 from selfnav.lidar import LidarConfig
-
-#: Heading change of each move seen from the robot, degrees CCW.
-_TURN_DEG = {Decision.STRAIGHT: 0.0, Decision.LEFT: 20.4, Decision.RIGHT: -20.4}
 
 
 class GreedyController:
@@ -25,15 +23,21 @@ class GreedyController:
         clear_m: free distance wanted ahead of a move, metres.
         cone_deg: half-width of the cone of beams checked around each move's direction.
         lidar: geometry of the scans it will be given.
+        robot: whose moves it chooses between (the paper's).
     """
 
     def __init__(
-        self, clear_m: float = 1.2, cone_deg: float = 30.0, lidar: LidarConfig | None = None
+        self,
+        clear_m: float = 1.2,
+        cone_deg: float = 30.0,
+        lidar: LidarConfig | None = None,
+        robot: RobotConfig | None = None,
     ) -> None:
         self.clear_m = clear_m
         self.lidar = lidar or LidarConfig()
+        self._turn_deg = (robot or RobotConfig()).turns_deg()
         angles = np.degrees(self.lidar.angles())
-        self._cones = {d: np.abs(angles - turn) <= cone_deg for d, turn in _TURN_DEG.items()}
+        self._cones = {d: np.abs(angles - turn) <= cone_deg for d, turn in self._turn_deg.items()}
 
     def decide(
         self, ranges: NDArray[np.float64], bearing_deg: float, goal_bearing_deg: float = 0.0
@@ -47,6 +51,6 @@ class GreedyController:
         return min(
             safe,
             key=lambda d: abs(
-                float(heading_offset_deg(bearing_deg - _TURN_DEG[d], goal_bearing_deg))
+                float(heading_offset_deg(bearing_deg - self._turn_deg[d], goal_bearing_deg))
             ),
         )

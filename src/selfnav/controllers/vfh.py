@@ -21,10 +21,8 @@ from numpy.typing import NDArray
 from selfnav.controllers.scan import checked_ranges
 from selfnav.decision import Decision
 from selfnav.frames import heading_offset_deg
+from selfnav.kinematics import RobotConfig
 from selfnav.lidar import LidarConfig
-
-#: Heading change of each move, degrees CCW (the paper's 20.4 deg turns).
-MOVE_TURN_DEG = {Decision.STRAIGHT: 0.0, Decision.LEFT: 20.4, Decision.RIGHT: -20.4}
 
 
 class VFHController:
@@ -37,6 +35,7 @@ class VFHController:
         safety_m: extra clearance added to the radius.
         threshold: density above which a sector is blocked.
         lidar: geometry of the scans.
+        robot: whose moves the steering direction is matched to (the paper's).
     """
 
     def __init__(
@@ -47,8 +46,10 @@ class VFHController:
         safety_m: float = 0.08,
         threshold: float = 0.05,
         lidar: LidarConfig | None = None,
+        robot: RobotConfig | None = None,
     ) -> None:
         self.lidar = lidar or LidarConfig()
+        self._turn_deg = (robot or RobotConfig()).turns_deg()
         self.window_m = window_m
         self.enlarge_m = robot_radius_m + safety_m
         self.threshold = threshold
@@ -74,7 +75,7 @@ class VFHController:
         free = h <= self.threshold
         # The goal seen from the robot, CCW from forward: a positive offset means it is left.
         goal_deg = float(heading_offset_deg(bearing_deg, goal_bearing_deg))
-        moves_free = {d: bool(free[self._sector(t)]) for d, t in MOVE_TURN_DEG.items()}
+        moves_free = {d: bool(free[self._sector(t)]) for d, t in self._turn_deg.items()}
         if not free.any() or not any(moves_free.values()):
             left, right = h[self.centres_deg > 0].sum(), h[self.centres_deg < 0].sum()
             return Decision.LEFT if left <= right else Decision.RIGHT
@@ -83,7 +84,7 @@ class VFHController:
         candidates = self.centres_deg[free]
         steer = float(candidates[np.argmin(np.abs(candidates - target))])
         options = [d for d, ok in moves_free.items() if ok]
-        return min(options, key=lambda d: abs(MOVE_TURN_DEG[d] - steer))
+        return min(options, key=lambda d: abs(self._turn_deg[d] - steer))
 
     def _sector(self, angle_deg: float) -> int:
         return int(np.argmin(np.abs(self.centres_deg - angle_deg)))

@@ -22,7 +22,8 @@ from selfnav.decision import Decision
 from selfnav.kinematics import RobotConfig
 from selfnav.lidar import LidarConfig
 from selfnav.rollout import Trajectory
-from selfnav.ros.heading import imu_bearing_deg, quaternion_yaw, yaw_quaternion
+from selfnav.ros import messages
+from selfnav.ros.heading import imu_bearing_deg, quaternion_yaw
 from selfnav.ros.laserscan import ScanError, ScanGeometry, laserscan_to_ranges, scan_geometry
 
 Storage = Literal["mcap", "sqlite3"]
@@ -34,16 +35,6 @@ SCAN_PAUSE_S = 0.2
 
 class BagError(ValueError):
     """A bag that lacks what is needed, or holds it inconsistently."""
-
-
-def _typestore() -> Any:
-    from rosbags.typesys import Stores, get_typestore
-
-    return get_typestore(Stores.ROS2_HUMBLE)
-
-
-def _stamp(ts: Any, t_ns: int) -> Any:
-    return ts.types["builtin_interfaces/msg/Time"](sec=t_ns // 10**9, nanosec=t_ns % 10**9)
 
 
 def export_run(
@@ -59,91 +50,54 @@ def export_run(
     if len(run.scans) != len(run):
         raise ValueError("this run was recorded without scans; nothing to export")
     lidar, robot = lidar or LidarConfig(), robot or RobotConfig()
-    ts = _typestore()
+    ts = messages.typestore()
     t = ts.types
     plugin = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}[storage]
     out = Path(out)
     period_ns = int(round((run.decision_period_s + SCAN_PAUSE_S) * 1e9))
     move_ns = int(round(run.decision_period_s * 1e9))
+    topics = {
+        SCAN_TOPIC: "sensor_msgs/msg/LaserScan",
+        IMU_TOPIC: "sensor_msgs/msg/Imu",
+        POSE_TOPIC: "geometry_msgs/msg/PoseStamped",
+        CMD_TOPIC: "geometry_msgs/msg/Twist",
+        DECISION_TOPIC: "std_msgs/msg/String",
+    }
     with Writer(out, version=9, storage_plugin=plugin) as writer:
-        conn = {
-            SCAN_TOPIC: writer.add_connection(
-                SCAN_TOPIC, "sensor_msgs/msg/LaserScan", typestore=ts
-            ),
-            IMU_TOPIC: writer.add_connection(IMU_TOPIC, "sensor_msgs/msg/Imu", typestore=ts),
-            POSE_TOPIC: writer.add_connection(
-                POSE_TOPIC, "geometry_msgs/msg/PoseStamped", typestore=ts
-            ),
-            CMD_TOPIC: writer.add_connection(CMD_TOPIC, "geometry_msgs/msg/Twist", typestore=ts),
-            DECISION_TOPIC: writer.add_connection(
-                DECISION_TOPIC, "std_msgs/msg/String", typestore=ts
-            ),
-        }
+        conn = {k: writer.add_connection(k, v, typestore=ts) for k, v in topics.items()}
 
         def put(topic: str, msg: Any, t_ns: int) -> None:
             writer.write(conn[topic], t_ns, ts.serialize_cdr(msg, msg.__msgtype__))
 
-        zero = t["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0)
-        no_cov = np.zeros(9, dtype=np.float64)
+        stop = t["geometry_msgs/msg/Twist"](linear=messages.vector3(), angular=messages.vector3())
         for i in range(len(run)):
             t0 = i * period_ns + 1
             x, y, yaw = run.starts[i]
-            qx, qy, qz, qw = yaw_quaternion(float(yaw))
-            quat = t["geometry_msgs/msg/Quaternion"](x=qx, y=qy, z=qz, w=qw)
-            scan_header = t["std_msgs/msg/Header"](stamp=_stamp(ts, t0), frame_id="laser")
-            put(
-                SCAN_TOPIC,
-                t["sensor_msgs/msg/LaserScan"](
-                    header=scan_header,
-                    angle_min=lidar.angle_min,
-                    angle_max=lidar.angle_min + (lidar.beams - 1) * lidar.angle_increment,
-                    angle_increment=lidar.angle_increment,
-                    time_increment=0.0,
-                    scan_time=0.1,
-                    range_min=lidar.min_range_m,
-                    range_max=lidar.max_range_m,
-                    ranges=np.asarray(run.scans[i], dtype=np.float32),
-                    intensities=np.zeros(0, dtype=np.float32),
-                ),
-                t0,
+            scan = messages.laserscan(
+                run.scans[i],
+                lidar.angle_min,
+                lidar.angle_increment,
+                range_min=lidar.min_range_m,
+                range_max=lidar.max_range_m,
+                stamp_ns=t0,
             )
-            base = t["std_msgs/msg/Header"](stamp=_stamp(ts, t0), frame_id="base_link")
-            put(
-                IMU_TOPIC,
-                t["sensor_msgs/msg/Imu"](
-                    header=base,
-                    orientation=quat,
-                    orientation_covariance=no_cov,
-                    angular_velocity=zero,
-                    angular_velocity_covariance=no_cov,
-                    linear_acceleration=zero,
-                    linear_acceleration_covariance=no_cov,
-                ),
-                t0,
-            )
-            map_header = t["std_msgs/msg/Header"](stamp=_stamp(ts, t0), frame_id="map")
+            put(SCAN_TOPIC, scan, t0)
+            put(IMU_TOPIC, messages.imu(float(yaw), stamp_ns=t0), t0)
             point = t["geometry_msgs/msg/Point"](x=float(x), y=float(y), z=0.0)
+            pose = t["geometry_msgs/msg/Pose"](position=point, orientation=messages.quaternion(yaw))
             put(
                 POSE_TOPIC,
-                t["geometry_msgs/msg/PoseStamped"](
-                    header=map_header,
-                    pose=t["geometry_msgs/msg/Pose"](position=point, orientation=quat),
-                ),
+                t["geometry_msgs/msg/PoseStamped"](header=messages.header(t0, "map"), pose=pose),
                 t0,
             )
             decision = Decision(int(run.decisions[i]))
             put(DECISION_TOPIC, t["std_msgs/msg/String"](data=decision.name), t0 + 1000)
             v, w = robot.velocity(decision)
-            twist = t["geometry_msgs/msg/Twist"]
-            put(
-                CMD_TOPIC,
-                twist(
-                    linear=t["geometry_msgs/msg/Vector3"](x=v, y=0.0, z=0.0),
-                    angular=t["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=w),
-                ),
-                t0 + 2000,
+            go = t["geometry_msgs/msg/Twist"](
+                linear=messages.vector3(x=v), angular=messages.vector3(z=w)
             )
-            put(CMD_TOPIC, twist(linear=zero, angular=zero), t0 + 2000 + move_ns)
+            put(CMD_TOPIC, go, t0 + 2000)
+            put(CMD_TOPIC, stop, t0 + 2000 + move_ns)
     return out
 
 
@@ -197,7 +151,7 @@ def read_driven(
         raise BagError(f"{bag}: no such bag")
     found: list[DrivenDecision] = []
     try:
-        reader = AnyReader([bag], default_typestore=_typestore())
+        reader = AnyReader([bag], default_typestore=messages.typestore())
         reader.open()
     except (AnyReaderError, OSError) as exc:
         raise BagError(f"{bag}: not a readable rosbag ({exc})") from None

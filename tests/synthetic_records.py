@@ -13,7 +13,7 @@ import numpy as np
 import pyarrow as pa
 
 from selfnav import Simulator, World, records
-from selfnav.frames import sector_of, yaw_to_bearing_deg
+from selfnav.frames import yaw_to_bearing_deg
 
 
 def make_records(
@@ -33,23 +33,18 @@ def make_records(
     bearings = yaw_to_bearing_deg(poses[:, 2])
     n = len(poses)
     hits = [sim.step_many(poses, np.full(n, d))[1] for d in (1, 2, 3)]
-    return records.make_table(
-        {
-            "ranges": np.tile(scans, (3, 1)),
-            "x": np.tile(poses[:, 0], 3),
-            "y": np.tile(poses[:, 1], 3),
-            "yaw": np.tile(poses[:, 2], 3),
-            "bearing_deg": np.tile(bearings, 3),
-            "goal_bearing_deg": 0.0,
-            "sector": [sector_of(b).value for b in bearings] * 3,
-            "decision": [name for name in records.DECISIONS for _ in range(n)],
-            "label": np.where(np.concatenate(hits), "bad", "good").tolist(),
-            "source": source,
-            "world_id": world.world_id,
-            "seed": np.full(3 * n, seed),
-            "episode": np.zeros(3 * n, dtype=np.int64),
-            "step": np.tile(np.arange(n), 3),
-        }
+    return records.decision_table(
+        np.tile(scans, (3, 1)),
+        np.tile(poses, (3, 1)),
+        np.tile(bearings, 3),
+        np.repeat([1, 2, 3], n),
+        ~np.concatenate(hits),
+        goal_bearing_deg=0.0,
+        source=source,
+        world_id=world.world_id,
+        seed=seed,
+        episodes=np.zeros(3 * n, dtype=np.int64),
+        steps=np.tile(np.arange(n), 3),
     )
 
 

@@ -74,6 +74,15 @@ def sector_of(bearing_deg: float, goal_bearing_deg: float = 0.0) -> Sector:
     return Sector.E if off > 0 else Sector.W
 
 
+def sector_names(bearing_deg: ArrayLike, goal_bearing_deg: float = 0.0) -> NDArray[np.object_]:
+    """:func:`sector_of` for an array of bearings, as the letters ``"N"``, ``"E"``, ..."""
+    off = heading_offset_deg(bearing_deg, goal_bearing_deg)
+    out = np.where(off > 0, "E", "W").astype(object)
+    out[np.abs(off) <= SECTOR_HALF_WIDTH_DEG] = "N"
+    out[np.abs(off) >= 180.0 - SECTOR_HALF_WIDTH_DEG] = "S"
+    return out
+
+
 @dataclass(frozen=True)
 class Pose:
     """A planar pose in the world frame (REP 103): metres and radians."""

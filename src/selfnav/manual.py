@@ -76,9 +76,8 @@ class ManualSession:
                 start.y,
                 start.yaw,
                 self._bearing,
-                sector.value,
-                decision.name,
-                "bad" if result.collided else "good",
+                int(decision),
+                not result.collided,
                 self.episode,
                 self.step_in_episode,
             )
@@ -107,28 +106,24 @@ class ManualSession:
         if not self._rows or self.out is None:
             self._rows.clear()
             return None
-        from selfnav.records import write_shard
+        from selfnav.records import decision_table, write_shard
 
-        cols = list(zip(*self._rows, strict=True))
-        n = len(self._rows)
-        columns = {
-            "ranges": np.array(cols[0], dtype=np.float32),
-            "x": np.array(cols[1]),
-            "y": np.array(cols[2]),
-            "yaw": np.array(cols[3]),
-            "bearing_deg": np.array(cols[4]),
-            "goal_bearing_deg": np.full(n, self.sim.goal_bearing_deg),
-            "sector": list(cols[5]),
-            "decision": list(cols[6]),
-            "label": list(cols[7]),
-            "source": self.source,
-            "world_id": self.sim.world.world_id,
-            "seed": np.full(n, self.seed, dtype=np.int64),
-            "episode": np.array(cols[8], dtype=np.int64),
-            "step": np.array(cols[9], dtype=np.int64),
-        }
+        ranges, x, y, yaw, bearing, decision, good, episode, step = zip(*self._rows, strict=True)
+        table = decision_table(
+            np.array(ranges, dtype=np.float32),
+            np.column_stack([x, y, yaw]),
+            bearing,
+            decision,
+            good,
+            goal_bearing_deg=self.sim.goal_bearing_deg,
+            source=self.source,
+            world_id=self.sim.world.world_id,
+            seed=self.seed,
+            episodes=episode,
+            steps=step,
+        )
         shard = write_shard(
-            self.out, columns, f"human-{self.seed}-{self._first_shard + len(self.shards):05d}"
+            self.out, table, f"human-{self.seed}-{self._first_shard + len(self.shards):05d}"
         )
         self.shards.append(shard)
         self._rows.clear()

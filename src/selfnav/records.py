@@ -49,6 +49,8 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
+from selfnav.frames import sector_names
+
 #: Format version of the records, stored in every row and in each shard's schema metadata.
 FORMAT = "selfnav-records/1"
 #: Beams per scan (the Hokuyo URG-04LX as the paper simulated it).
@@ -166,6 +168,53 @@ def make_table(columns: Mapping[str, Any]) -> pa.Table:
                 raise RecordError(f"column {name!r}: values must be finite")
             arrays.append(pa.array(values, type=kind))
     return pa.Table.from_arrays(arrays, schema=SCHEMA)
+
+
+def decision_table(
+    ranges: Any,
+    poses: Any,
+    bearing_deg: Any,
+    decisions: Any,
+    good: Any,
+    *,
+    goal_bearing_deg: float,
+    source: str,
+    world_id: str,
+    seed: int,
+    episodes: Any,
+    steps: Any,
+) -> pa.Table:
+    """Records from per-decision arrays: the one place sectors and names are derived.
+
+    Args:
+        ranges: (n, 667) scans the decisions were taken on.
+        poses: (n, 3) ``[x, y, yaw]`` decision points.
+        bearing_deg: (n,) compass bearings read there (the sector comes from these).
+        decisions: (n,) decision numbers 1..3.
+        good: (n,) True for ``good``, False for ``bad``.
+    """
+    poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+    n = len(poses)
+    bearing = np.asarray(bearing_deg, dtype=np.float64)
+    names = np.array(DECISIONS, dtype=object)
+    return make_table(
+        {
+            "ranges": ranges,
+            "x": poses[:, 0],
+            "y": poses[:, 1],
+            "yaw": poses[:, 2],
+            "bearing_deg": bearing,
+            "goal_bearing_deg": np.full(n, float(goal_bearing_deg)),
+            "sector": sector_names(bearing, goal_bearing_deg) if n else np.empty(0, object),
+            "decision": names[np.asarray(decisions, dtype=np.intp) - 1],
+            "label": np.where(np.asarray(good, dtype=bool), "good", "bad").astype(object),
+            "source": source,
+            "world_id": world_id,
+            "seed": np.full(n, int(seed), dtype=np.int64),
+            "episode": np.asarray(episodes, dtype=np.int64),
+            "step": np.asarray(steps, dtype=np.int64),
+        }
+    )
 
 
 # -- writing -------------------------------------------------------------------

@@ -40,7 +40,7 @@ from selfnav.collection.kernels import Arena
 from selfnav.collection.supervised import ExpertWalker
 from selfnav.collection.unsupervised import PaperRules, RawRecords, UnsupervisedWalker
 from selfnav.expert import ExpertConfig
-from selfnav.frames import SECTOR_HALF_WIDTH_DEG, heading_offset_deg, yaw_to_bearing_deg
+from selfnav.frames import yaw_to_bearing_deg
 from selfnav.kinematics import RobotConfig
 from selfnav.lidar import Lidar
 from selfnav.world import World
@@ -132,15 +132,6 @@ def shard_name(index: int) -> str:
     return f"part-{index:06d}"
 
 
-def _sector_names(bearing_deg: np.ndarray, goal_bearing_deg: float) -> np.ndarray:
-    # Vectorised frames.sector_of: the same offset and the same comparisons.
-    off = heading_offset_deg(bearing_deg, goal_bearing_deg)
-    out = np.where(off > 0, "E", "W").astype(object)
-    out[np.abs(off) <= SECTOR_HALF_WIDTH_DEG] = "N"
-    out[np.abs(off) >= 180.0 - SECTOR_HALF_WIDTH_DEG] = "S"
-    return out
-
-
 def records_table(
     raw: RawRecords,
     world: World,
@@ -155,27 +146,21 @@ def records_table(
     for start in range(0, n, _SCAN_BLOCK):
         block = raw.poses[start : start + _SCAN_BLOCK]
         ranges[start : start + len(block)] = lidar.scan_many(block)
-    bearing = yaw_to_bearing_deg(raw.poses[:, 2]) if n else np.empty(0)
-    names = np.array(records.DECISIONS, dtype=object)
-    columns = {
-        "ranges": ranges,
-        "x": raw.poses[:, 0],
-        "y": raw.poses[:, 1],
-        "yaw": raw.poses[:, 2],
-        "bearing_deg": bearing,
-        "goal_bearing_deg": np.full(n, float(config.goal_bearing_deg)),
-        "sector": _sector_names(bearing, config.goal_bearing_deg),
-        "decision": names[raw.decisions.astype(np.intp) - 1],
-        "label": np.where(raw.good, "good", "bad").astype(object),
-        "source": config.source,
-        "world_id": world.world_id,
-        "seed": np.full(n, int(config.seed), dtype=np.int64),
-        "episode": chunk * EPISODE_STRIDE + raw.episodes,
-        "step": raw.steps,
-    }
     if n and raw.episodes.max() >= EPISODE_STRIDE:
         raise RuntimeError(f"chunk {chunk}: more than {EPISODE_STRIDE} runs; use smaller chunks")
-    return records.make_table(columns)
+    return records.decision_table(
+        ranges,
+        raw.poses,
+        yaw_to_bearing_deg(raw.poses[:, 2]) if n else np.empty(0),
+        raw.decisions,
+        raw.good,
+        goal_bearing_deg=config.goal_bearing_deg,
+        source=config.source,
+        world_id=world.world_id,
+        seed=config.seed,
+        episodes=chunk * EPISODE_STRIDE + raw.episodes,
+        steps=raw.steps,
+    )
 
 
 def folder_counts(table: pa.Table) -> dict[str, int]:

@@ -215,27 +215,32 @@ def import_bag(
 
     Bags without ``/pose`` give records at position (0, 0) with the heading's yaw.
     """
-    from selfnav.frames import bearing_to_yaw, sector_of
-    from selfnav.records import write_shard
+    from selfnav.frames import bearing_to_yaw
+    from selfnav.records import decision_table, write_shard
 
     driven = read_driven(bag, lidar, robot, **topics)
-    yaw = np.array(
-        [d.yaw if math.isfinite(d.yaw) else bearing_to_yaw(d.bearing_deg) for d in driven]
+    n = len(driven)
+    poses = np.array(
+        [
+            (
+                d.x if math.isfinite(d.x) else 0.0,
+                d.y if math.isfinite(d.y) else 0.0,
+                d.yaw if math.isfinite(d.yaw) else bearing_to_yaw(d.bearing_deg),
+            )
+            for d in driven
+        ]
     )
-    columns = {
-        "ranges": np.array([d.ranges for d in driven]),
-        "x": np.array([d.x if math.isfinite(d.x) else 0.0 for d in driven]),
-        "y": np.array([d.y if math.isfinite(d.y) else 0.0 for d in driven]),
-        "yaw": yaw,
-        "bearing_deg": np.array([d.bearing_deg for d in driven]),
-        "goal_bearing_deg": np.full(len(driven), float(goal_bearing_deg)),
-        "sector": [sector_of(d.bearing_deg, goal_bearing_deg).value for d in driven],
-        "decision": [d.decision.name for d in driven],
-        "label": "good",
-        "source": "human",
-        "world_id": f"bag:{Path(bag).name}",
-        "seed": np.zeros(len(driven), dtype=np.int64),
-        "episode": np.zeros(len(driven), dtype=np.int64),
-        "step": np.arange(len(driven), dtype=np.int64),
-    }
-    return write_shard(out, columns, f"bag-{Path(bag).name}".replace(".", "-"))
+    table = decision_table(
+        np.array([d.ranges for d in driven]),
+        poses,
+        [d.bearing_deg for d in driven],
+        [int(d.decision) for d in driven],
+        np.ones(n, dtype=bool),
+        goal_bearing_deg=goal_bearing_deg,
+        source="human",
+        world_id=f"bag:{Path(bag).name}",
+        seed=0,
+        episodes=np.zeros(n, dtype=np.int64),
+        steps=np.arange(n),
+    )
+    return write_shard(out, table, f"bag-{Path(bag).name}".replace(".", "-"))

@@ -110,25 +110,14 @@ class RawRecords:
 
 
 @njit(cache=True)
-def _emit(
-    ring_pose,
-    ring_dec,
-    j,
-    good,
-    episode,
-    step,
-    out_pose,
-    out_dec,
-    out_good,
-    out_episode,
-    out_step,
-    row,
-):  # pragma: no cover - compiled
-    """Write ring slot ``j`` (a decision point and the option taken there) as output ``row``."""
-    out_pose[row, 0] = ring_pose[j, 0]
-    out_pose[row, 1] = ring_pose[j, 1]
-    out_pose[row, 2] = ring_pose[j, 2]
-    out_dec[row] = ring_dec[j]
+def _emit(out, row, pose, decision, good, episode, step):  # pragma: no cover - compiled
+    """Write one record (a decision point and the option taken there) as output ``row``.
+
+    ``out`` is the tuple ``(poses, decisions, good, episodes, steps)`` of output arrays.
+    """
+    out_pose, out_dec, out_good, out_episode, out_step = out
+    out_pose[row, 0], out_pose[row, 1], out_pose[row, 2] = pose[0], pose[1], pose[2]
+    out_dec[row] = decision
     out_good[row] = good
     out_episode[row] = episode
     out_step[row] = step
@@ -169,6 +158,7 @@ def _walk(
     rollback_point]`` log every executed decision while it has room (m may be 0).
     """
     width = ring_pose.shape[0]
+    out = (out_pose, out_dec, out_good, out_episode, out_step)
     rows = 0
     traced = 0
     while (
@@ -221,20 +211,7 @@ def _walk(
             # Every point before c is confirmed, and c >= n - horizon: c is the target.
             j = c % width
             if record_bad:
-                _emit(
-                    ring_pose,
-                    ring_dec,
-                    j,
-                    False,
-                    state[_EPISODE],
-                    c,
-                    out_pose,
-                    out_dec,
-                    out_good,
-                    out_episode,
-                    out_step,
-                    rows,
-                )
+                _emit(out, rows, ring_pose[j], ring_dec[j], False, state[_EPISODE], c)
                 rows += 1
             counts[_BAD] += 1
             state[_N] = c
@@ -249,18 +226,7 @@ def _walk(
             state[_N] = n
             if n - c > horizon:  # decisions c .. c + horizon all executed: c is good
                 _emit(
-                    ring_pose,
-                    ring_dec,
-                    c % width,
-                    True,
-                    state[_EPISODE],
-                    c,
-                    out_pose,
-                    out_dec,
-                    out_good,
-                    out_episode,
-                    out_step,
-                    rows,
+                    out, rows, ring_pose[c % width], ring_dec[c % width], True, state[_EPISODE], c
                 )
                 rows += 1
                 state[_GOOD] += 1

@@ -79,9 +79,9 @@ def memory_run(world: World, decisions: int, root: Path) -> dict:
 
 def expert_score(world: World, decisions: int = 9_999) -> dict:
     """The expert under the paper's evaluation protocol, SPEC section 9 figures."""
-    from selfnav.expert import ExpertController
-    from selfnav.metrics import run_metrics
-    from selfnav.rollout import drive
+    from selfnav.controllers.expert import ExpertController
+    from selfnav.evaluation.metrics import run_metrics
+    from selfnav.evaluation.rollout import drive
 
     sim = Simulator(world, seed=0)
     started = time.perf_counter()

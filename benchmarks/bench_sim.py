@@ -20,7 +20,7 @@ import time
 import numpy as np
 
 import selfnav
-from selfnav.lidar import LidarConfig
+from selfnav.sim.lidar import LidarConfig
 
 
 def naive_scan(pose: np.ndarray, polygons: np.ndarray, angles: np.ndarray, max_range: float):

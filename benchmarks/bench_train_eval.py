@@ -28,12 +28,12 @@ import numpy as np
 
 from selfnav import Simulator, World, yaw_to_bearing_deg
 from selfnav.controllers.cnn import CNNController
-from selfnav.datasets import TrainingSet
-from selfnav.images import scan_to_image
+from selfnav.data.images import scan_to_image
+from selfnav.data.training_sets import TrainingSet
+from selfnav.evaluation.rollout import drive
 from selfnav.model import ModelSpec
 from selfnav.model.onnx import OnnxNet, export_onnx
-from selfnav.rollout import drive
-from selfnav.training import profile, train, train_and_save
+from selfnav.model.training import profile, train, train_and_save
 
 
 def realistic_set(world: World, n: int, rows: int, seed: int = 0) -> TrainingSet:

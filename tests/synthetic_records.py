@@ -12,7 +12,8 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
-from selfnav import Simulator, World, records
+from selfnav import Simulator, World
+from selfnav.data import records
 from selfnav.frames import yaw_to_bearing_deg
 
 

@@ -5,10 +5,10 @@ import pytest
 from PIL import Image
 
 from selfnav import Simulator, World
-from selfnav.animation import animate_run, frame_indices
 from selfnav.cli import main
 from selfnav.controllers import GreedyController
-from selfnav.rollout import drive
+from selfnav.evaluation.rollout import drive
+from selfnav.viz.animation import animate_run, frame_indices
 
 
 def test_frame_indices_thin_evenly_to_the_cap():

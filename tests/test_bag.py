@@ -12,7 +12,7 @@ from rosmsgs import laserscan
 from selfnav import LidarConfig, Simulator, World
 from selfnav.cli import main
 from selfnav.controllers import GreedyController
-from selfnav.rollout import drive
+from selfnav.evaluation.rollout import drive
 from selfnav.ros.bag import BagError, export_run, read_driven
 
 TYPES = get_typestore(Stores.ROS2_HUMBLE)

@@ -7,7 +7,7 @@ import pytest
 
 import selfnav
 from selfnav import Box, Decision, Move, Pose, RobotConfig, Simulator, StartZone, World
-from selfnav.collision import RECT_STEP_M
+from selfnav.sim.collision import RECT_STEP_M
 
 
 def _world(*boxes: Box) -> World:
@@ -78,7 +78,7 @@ def test_reset_inside_a_box_is_refused_for_the_rectangle_too():
 
 def test_rectangle_kernels_accept_read_only_obstacle_arrays():
     # Arrays from Ray's object store are read-only; the kernels must still type-check.
-    from selfnav.collision import rectangle_clearance
+    from selfnav.sim.collision import rectangle_clearance
 
     o = World.generate(seed=0).obstacles
     frozen = [a.copy() for a in (o.polygons, o.centres, o.radii)]

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from selfnav import records
 from selfnav.cli import main
+from selfnav.data import records
 
 
 @pytest.fixture(scope="module")
@@ -123,7 +123,7 @@ def test_export_images_writes_twelve_folders_of_pngs(unsupervised, tmp_path, cap
 
 
 def test_export_images_matches_scan_to_image(unsupervised, tmp_path, capsys):
-    from selfnav.images import scan_to_image
+    from selfnav.data.images import scan_to_image
 
     out = tmp_path / "images"
     assert main(["export-images", str(unsupervised), "--out", str(out)]) == 0

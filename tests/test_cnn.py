@@ -11,11 +11,11 @@ import pytest
 import torch
 from synthetic_records import make_records
 
-from selfnav.datasets import build_training_set
+from selfnav.data.training_sets import build_training_set
 from selfnav.model import ModelError, ModelSpec, NumpyCNN, load_model, save_model
 from selfnav.model.store import META_FILE, WEIGHTS_FILE
 from selfnav.model.torch_net import SelfNavCNN
-from selfnav.training import TrainConfig, profile, train, train_and_save
+from selfnav.model.training import TrainConfig, profile, train, train_and_save
 
 TINY = TrainConfig(learning_rate=1e-2, epochs=2, batch_size=32, threads=1, seed=0)
 

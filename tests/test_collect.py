@@ -14,10 +14,11 @@ import numpy as np
 import pyarrow as pa
 import pytest
 
-from selfnav import Box, Decision, Pose, Simulator, StartZone, World, records
+from selfnav import Box, Decision, Pose, Simulator, StartZone, World
 from selfnav.collection.job import CollectConfig, chunk_rng, collect, collect_chunk
-from selfnav.collection.kernels import Arena, at_goal, fits, move, random_reset
 from selfnav.collection.unsupervised import PaperRules, UnsupervisedWalker
+from selfnav.data import records
+from selfnav.sim.compiled import Arena, at_goal, fits, move, random_reset
 
 H = 5
 

@@ -14,7 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from selfnav import Decision, Move, Pose, RobotConfig, Simulator, StartZone, World
-from selfnav.kinematics import advance
+from selfnav.sim.kinematics import advance
 
 BUMPER = 0.30
 TURN_RAD = math.radians(20.4)

@@ -10,11 +10,11 @@ import selfnav
 import selfnav.model
 from selfnav import Decision, Simulator, World, load_controller
 from selfnav.controllers.cnn import CNNController, OutputBiasTable
-from selfnav.datasets import build_training_set
-from selfnav.metrics import run_metrics
+from selfnav.data.training_sets import build_training_set
+from selfnav.evaluation.metrics import run_metrics
+from selfnav.evaluation.rollout import drive
 from selfnav.model import ModelSpec
-from selfnav.rollout import drive
-from selfnav.training import TrainConfig, train_and_save
+from selfnav.model.training import TrainConfig, train_and_save
 
 OPEN = np.full(667, np.inf)  # nothing within range anywhere (REP 117 +inf)
 CLASSICAL = ("vfh", "potential-field", "greedy")
@@ -70,7 +70,7 @@ def test_expert_needs_the_simulator():
 
 
 def test_expert_drives_from_the_simulator(world):
-    pytest.importorskip("selfnav.expert")
+    pytest.importorskip("selfnav.controllers.expert")
     sim = Simulator(world, seed=0)
     c = load_controller("expert", sim=sim)
     assert isinstance(c.decide(sim.scan(), sim.bearing_deg), Decision)
@@ -194,7 +194,7 @@ def test_cnn_backends_agree(model_dirs, world):
 def test_cnn_images_are_the_papers_pixels(rows, downsampling, model_dirs, world, tmp_path):
     import shutil
 
-    from selfnav.images import scan_to_image
+    from selfnav.data.images import scan_to_image
 
     path = tmp_path / "m"
     shutil.copytree(model_dirs[rows], path)

@@ -7,7 +7,8 @@ import pyarrow as pa
 import pytest
 from synthetic_records import make_records, write_records
 
-from selfnav.datasets import (
+from selfnav.data.images import AUGMENT_BELOW
+from selfnav.data.training_sets import (
     DECISIONS,
     FOLDERS,
     SECTORS,
@@ -15,7 +16,6 @@ from selfnav.datasets import (
     folder_quotas,
     open_records,
 )
-from selfnav.images import AUGMENT_BELOW
 
 
 @pytest.fixture(scope="module")

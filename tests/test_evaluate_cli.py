@@ -8,10 +8,10 @@ import pytest
 from synthetic_records import make_records
 
 from selfnav.cli import main
-from selfnav.datasets import build_training_set
-from selfnav.evaluation import evaluate
+from selfnav.data.training_sets import build_training_set
+from selfnav.evaluation.protocol import evaluate
 from selfnav.model import ModelSpec
-from selfnav.training import TrainConfig, train_and_save
+from selfnav.model.training import TrainConfig, train_and_save
 
 
 def _evaluate(tmp_path, *args):

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from selfnav import Box, Decision, Pose, Simulator, StartZone, World
-from selfnav.collection.supervised import ExpertWalker
-from selfnav.expert import Expert, ExpertConfig, ExpertController
+from selfnav.collection.expert_data import ExpertWalker
+from selfnav.controllers.expert import Expert, ExpertConfig, ExpertController
+from selfnav.evaluation.rollout import drive
 from selfnav.frames import Sector, bearing_to_yaw, sector_of, yaw_to_bearing_deg
-from selfnav.rollout import drive
 
 
 def open_field() -> World:

@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from selfnav import Decision, Move, Pose, RobotConfig
-from selfnav.kinematics import advance
+from selfnav.sim.kinematics import advance
 
 EXACT = 1e-9
 TURN_RAD = math.radians(20.4)

@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
+from selfnav.evaluation.metrics import mean_std, run_metrics, summarise
+from selfnav.evaluation.rollout import Trajectory
 from selfnav.frames import Pose, bearing_to_yaw, yaw_to_bearing_deg
-from selfnav.kinematics import Move, advance
-from selfnav.metrics import mean_std, run_metrics, summarise
-from selfnav.rollout import Trajectory
+from selfnav.sim.kinematics import Move, advance
 
 STRAIGHT = Move(0.45, 0.0)
 LEFT = Move(0.34, math.radians(20.4))

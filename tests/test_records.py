@@ -9,7 +9,7 @@ import pyarrow as pa
 import pyarrow.dataset as ds
 import pytest
 
-from selfnav import records
+from selfnav.data import records
 
 
 def _columns(n: int = 4, **overrides):

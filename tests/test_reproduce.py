@@ -18,12 +18,12 @@ from PIL import Image
 
 from selfnav.cli import main
 from selfnav.reproduce import get_profile, reproduce
-from selfnav.reproduce.experiments import BASELINES, plan
 from selfnav.reproduce.paper import PAPER_ROWS
+from selfnav.reproduce.plan import BASELINES, plan
 from selfnav.reproduce.profiles import parse_setting
 from selfnav.reproduce.report import TABLE_FILES
 from selfnav.reproduce.results import findings
-from selfnav.reproduce.steps import STEP_FILE, Step
+from selfnav.reproduce.runner import STEP_FILE, Step
 
 FIGURE_COLOURS = {
     # file: an RGB colour its data is drawn in (matplotlib's tab: palette, the box brown)

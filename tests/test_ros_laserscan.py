@@ -8,9 +8,9 @@ from rosmsgs import URG_ANGLE_MAX, URG_ANGLE_MIN, URG_BEAMS, imu, laserscan
 
 from selfnav import LidarConfig, Simulator, World
 from selfnav.controllers import GreedyController
-from selfnav.lidar import Lidar
 from selfnav.ros.heading import imu_bearing_deg
 from selfnav.ros.laserscan import ScanError, clean_ranges, laserscan_to_ranges, scan_geometry
+from selfnav.sim.lidar import Lidar
 
 MODEL = LidarConfig()
 

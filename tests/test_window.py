@@ -10,10 +10,10 @@ import pygame
 import pytest
 
 from selfnav import Pose, Simulator, World
+from selfnav.collection.manual import ManualSession
 from selfnav.controllers import GreedyController
-from selfnav.manual import ManualSession
-from selfnav.rollout import drive
-from selfnav.window import View, drive_by_hand, replay, watch_live
+from selfnav.evaluation.rollout import drive
+from selfnav.viz.window import View, drive_by_hand, replay, watch_live
 
 
 @pytest.fixture(scope="module")

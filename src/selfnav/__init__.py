@@ -3,23 +3,24 @@
 The public API in one place; see the README for a tour.
 """
 
-from selfnav.compass import CompassConfig
+from selfnav._version import __version__
+from selfnav.controllers.base import Controller
 from selfnav.controllers.registry import load_controller
+from selfnav.data.images import augment, downsample, scan_to_image
 from selfnav.decision import Decision
 from selfnav.frames import Pose, Sector, heading_offset_deg, sector_of, yaw_to_bearing_deg
-from selfnav.images import augment, downsample, scan_to_image
-from selfnav.kinematics import Move, RobotConfig
-from selfnav.lidar import Lidar, LidarConfig
-from selfnav.simulator import Simulator, StepResult
-from selfnav.world import Box, StartZone, World, WorldError
-from selfnav.worldgen import ArenaConfig
-
-__version__ = "0.1.0"
+from selfnav.sim.compass import CompassConfig
+from selfnav.sim.kinematics import Move, RobotConfig
+from selfnav.sim.lidar import Lidar, LidarConfig
+from selfnav.sim.simulator import Simulator, StepResult
+from selfnav.sim.world import Box, StartZone, World, WorldError
+from selfnav.sim.worldgen import ArenaConfig
 
 __all__ = [
     "ArenaConfig",
     "Box",
     "CompassConfig",
+    "Controller",
     "Decision",
     "Lidar",
     "LidarConfig",

@@ -11,7 +11,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from selfnav import __version__
+from selfnav._version import __version__
 from selfnav.cli import (
     animate,
     bag,

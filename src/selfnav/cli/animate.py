@@ -25,9 +25,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from selfnav.animation import animate_run
-    from selfnav.rollout import Trajectory
-    from selfnav.world import World
+    from selfnav.evaluation.rollout import Trajectory
+    from selfnav.sim.world import World
+    from selfnav.viz.animation import animate_run
 
     source = run_file(args.run)
     world_path = args.world or source.parent / "world.json"

@@ -60,7 +60,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run_export(args: argparse.Namespace) -> int:
-    from selfnav.rollout import Trajectory
+    from selfnav.evaluation.rollout import Trajectory
     from selfnav.ros.bag import export_run
 
     source = run_file(args.run)

@@ -55,7 +55,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from selfnav.collection.job import CollectConfig, collect
-    from selfnav.world import World
+    from selfnav.sim.world import World
 
     config = CollectConfig(
         mode=args.mode,

@@ -13,9 +13,9 @@ from pathlib import Path
 
 from selfnav.cli.args import positive_int
 from selfnav.controllers import GreedyController
-from selfnav.rollout import drive
-from selfnav.simulator import Simulator
-from selfnav.world import World
+from selfnav.evaluation.rollout import drive
+from selfnav.sim.simulator import Simulator
+from selfnav.sim.world import World
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -35,7 +35,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from selfnav.plots import arena_figure, save_png, scan_figure
+    from selfnav.viz.plots import arena_figure, save_png, scan_figure
 
     world = World.load(args.world) if args.world else World.generate(seed=args.seed)
     out: Path = args.out

@@ -48,8 +48,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from selfnav.evaluation import evaluate, save_evaluation
-    from selfnav.world import World
+    from selfnav.evaluation.protocol import evaluate, save_evaluation
+    from selfnav.sim.world import World
 
     options = {}
     if args.output_bias is not None:

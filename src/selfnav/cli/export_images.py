@@ -47,8 +47,8 @@ def _save(folder: Path, name: str, image: np.ndarray) -> None:
 def run(args: argparse.Namespace) -> int:
     import pyarrow.compute as pc
 
-    from selfnav import records
-    from selfnav.images import augment, image_width, scan_to_image
+    from selfnav.data import records
+    from selfnav.data.images import augment, image_width, scan_to_image
 
     out: Path = args.out
     if out.exists() and (not out.is_dir() or any(out.iterdir())):

@@ -7,8 +7,8 @@ from pathlib import Path
 
 from selfnav.cli.args import finite, point
 from selfnav.frames import Pose, bearing_to_yaw
-from selfnav.simulator import Simulator
-from selfnav.world import World
+from selfnav.sim.simulator import Simulator
+from selfnav.sim.world import World
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -43,7 +43,7 @@ def run(args: argparse.Namespace) -> int:
     sim = Simulator(world, goal_bearing_deg=args.goal_bearing)
     x, y = args.at
     pose = sim.reset(Pose(x, y, bearing_to_yaw(args.bearing)))
-    from selfnav.plots import save_png, scan_figure
+    from selfnav.viz.plots import save_png, scan_figure
 
     ranges = sim.scan()
     save_png(scan_figure(world, pose, ranges, sim.bearing_deg, args.goal_bearing), args.png)

@@ -33,7 +33,7 @@ def summarise(data: Path) -> tuple[dict[str, Any], np.ndarray]:
     """The summary of a records directory, and the good records' heading offsets (deg)."""
     import pyarrow.compute as pc
 
-    from selfnav import records
+    from selfnav.data import records
     from selfnav.frames import heading_offset_deg
 
     folders = dict.fromkeys(records.FOLDERS, 0)
@@ -94,7 +94,7 @@ def _mask(mask: np.ndarray):
 
 def draw(summary: dict[str, Any], offsets: np.ndarray, png: Path) -> Path:
     """Heading coverage and folder counts as one picture."""
-    from selfnav.plots import new_figure, save_png
+    from selfnav.viz.plots import new_figure, save_png
 
     fig = new_figure((11, 4))
     left, right = fig.subplots(1, 2)

@@ -56,9 +56,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from selfnav.datasets import Kind, build_training_set
+    from selfnav.data.training_sets import Kind, build_training_set
     from selfnav.model.spec import ModelSpec
-    from selfnav.training import profile, train_and_save
+    from selfnav.model.training import profile, train_and_save
 
     try:
         import torch  # noqa: F401

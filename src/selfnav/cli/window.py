@@ -9,7 +9,7 @@ from selfnav.cli.args import finite, positive_int, run_file
 
 
 def _world(args: argparse.Namespace):
-    from selfnav.world import World
+    from selfnav.sim.world import World
 
     return World.load(args.world) if args.world else World.generate(seed=args.world_seed)
 
@@ -56,9 +56,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run_drive(args: argparse.Namespace) -> int:
-    from selfnav.manual import ManualSession
-    from selfnav.simulator import Simulator
-    from selfnav.window import View, drive_by_hand
+    from selfnav.collection.manual import ManualSession
+    from selfnav.sim.simulator import Simulator
+    from selfnav.viz.window import View, drive_by_hand
 
     world = _world(args)
     sim = Simulator(world, seed=args.seed, goal_bearing_deg=args.goal_bearing)
@@ -76,11 +76,11 @@ def run_drive(args: argparse.Namespace) -> int:
 
 
 def run_watch(args: argparse.Namespace) -> int:
-    from selfnav.window import View, replay, watch_live
-    from selfnav.world import World
+    from selfnav.sim.world import World
+    from selfnav.viz.window import View, replay, watch_live
 
     if args.run is not None:
-        from selfnav.rollout import Trajectory
+        from selfnav.evaluation.rollout import Trajectory
 
         source = run_file(args.run)
         world = World.load(args.world or source.parent / "world.json")
@@ -92,7 +92,7 @@ def run_watch(args: argparse.Namespace) -> int:
             view.close()
         return 0
     from selfnav.controllers.registry import load_controller
-    from selfnav.simulator import Simulator
+    from selfnav.sim.simulator import Simulator
 
     world = _world(args)
     sim = Simulator(world, seed=args.seed)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from selfnav.world import World
+from selfnav.sim.world import World
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -39,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
         world.save(args.out)
         print(f"wrote {args.out}: {len(world.boxes)} boxes, id {world.world_id}")
     if args.png:
-        from selfnav.plots import arena_figure, save_png
+        from selfnav.viz.plots import arena_figure, save_png
 
         save_png(arena_figure(world, tiles=args.tiles), args.png)
         print(f"wrote {args.png}")

@@ -35,15 +35,15 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
-from selfnav import records
-from selfnav.collection.kernels import Arena
-from selfnav.collection.supervised import ExpertWalker
+from selfnav.collection.expert_data import ExpertWalker
 from selfnav.collection.unsupervised import PaperRules, RawRecords, UnsupervisedWalker
-from selfnav.expert import ExpertConfig
+from selfnav.controllers.expert import ExpertConfig
+from selfnav.data import records
 from selfnav.frames import yaw_to_bearing_deg
-from selfnav.kinematics import RobotConfig
-from selfnav.lidar import Lidar
-from selfnav.world import World
+from selfnav.sim.compiled import Arena
+from selfnav.sim.kinematics import RobotConfig
+from selfnav.sim.lidar import Lidar
+from selfnav.sim.world import World
 
 MODES = ("unsupervised", "expert")
 BACKENDS = ("local", "ray")
@@ -139,7 +139,7 @@ def records_table(
     chunk: int,
     lidar: Lidar | None = None,
 ) -> pa.Table:
-    """Scan each record's pose (exactly, no noise) and build its :mod:`selfnav.records` table."""
+    """Scan each record's pose (exactly, no noise) and build its :mod:`selfnav.data.records` table."""
     lidar = lidar or Lidar(world.obstacles)
     n = len(raw)
     ranges = np.empty((n, lidar.config.beams), dtype=np.float32)

@@ -35,7 +35,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from selfnav.collection.kernels import Arena, at_goal, move, random_reset
+from selfnav.sim.compiled import Arena, at_goal, move, random_reset
 
 # Indices into the walker's integer state.
 _NEED_RESET, _C, _N, _EPISODE, _GOOD = range(5)

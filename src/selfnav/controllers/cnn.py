@@ -20,12 +20,12 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from selfnav.data.images import DOWNSAMPLE_FACTOR, downsample
 from selfnav.decision import Decision
 from selfnav.frames import SECTOR_HALF_WIDTH_DEG, heading_offset_deg, wrap_deg
-from selfnav.images import DOWNSAMPLE_FACTOR, downsample
-from selfnav.lidar import LidarConfig
 from selfnav.model.spec import ModelError
 from selfnav.model.store import Model, load_model
+from selfnav.sim.lidar import LidarConfig
 
 _DECISIONS = (Decision.STRAIGHT, Decision.LEFT, Decision.RIGHT)
 
@@ -155,7 +155,7 @@ class CNNController:
     def image(self, ranges: ArrayLike, bearing_deg: float, goal_bearing_deg: float = 0.0):
         """The network's input for one scan (rows, 67) uint8, after checking the scan.
 
-        The same pixels as :func:`selfnav.images.scan_to_image`, computed with a
+        The same pixels as :func:`selfnav.data.images.scan_to_image`, computed with a
         few precomputed tables: this runs at every decision on the robot.
         """
         r = np.asarray(ranges, dtype=np.float64)

@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 from selfnav.controllers.scan import checked_ranges
 from selfnav.decision import Decision
 from selfnav.frames import heading_offset_deg
-from selfnav.lidar import LidarConfig
+from selfnav.sim.lidar import LidarConfig
 
 
 class PotentialFieldController:

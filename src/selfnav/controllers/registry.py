@@ -25,7 +25,7 @@ def _expert(**options: Any) -> Controller:
         raise ValueError(
             "the expert plans with privileged access to the world: pass sim=<Simulator>"
         )
-    from selfnav.expert import ExpertController
+    from selfnav.controllers.expert import ExpertController
 
     return ExpertController(**options)
 

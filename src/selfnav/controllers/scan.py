@@ -7,7 +7,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from selfnav.lidar import LidarConfig
+from selfnav.sim.lidar import LidarConfig
 
 
 def checked_ranges(

@@ -21,8 +21,8 @@ from numpy.typing import NDArray
 from selfnav.controllers.scan import checked_ranges
 from selfnav.decision import Decision
 from selfnav.frames import heading_offset_deg
-from selfnav.kinematics import RobotConfig
-from selfnav.lidar import LidarConfig
+from selfnav.sim.kinematics import RobotConfig
+from selfnav.sim.lidar import LidarConfig
 
 
 class VFHController:

@@ -16,12 +16,12 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
+from selfnav.data.images import image_width, scan_to_image
 from selfnav.decision import Decision
 from selfnav.frames import Pose, goal_direction
-from selfnav.images import image_width, scan_to_image
-from selfnav.lidar import LidarConfig
-from selfnav.simulator import Simulator
-from selfnav.world import World
+from selfnav.sim.lidar import LidarConfig
+from selfnav.sim.simulator import Simulator
+from selfnav.sim.world import World
 
 Observation = Literal["image2", "image1", "ranges"]
 Reward = Literal["progress", "sparse"]
@@ -128,7 +128,7 @@ class ArenaEnv(gym.Env):
         """A top-down RGB picture of the robot, its scan and the boxes around it."""
         if self.render_mode is None:
             return None
-        from selfnav.plots import render_rgb
+        from selfnav.viz.plots import render_rgb
 
         return render_rgb(self.world, self.sim.pose, self._ranges, self.sim.lidar.config)
 

@@ -61,7 +61,7 @@ def _sha256(path: Path) -> str:
 
 def versions() -> dict[str, str]:
     """Versions of what made a model, for model.json."""
-    from selfnav import __version__
+    from selfnav._version import __version__
 
     out = {"selfnav": __version__, "numpy": np.__version__, "python": platform.python_version()}
     try:

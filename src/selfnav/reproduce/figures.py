@@ -12,12 +12,12 @@ from typing import Any
 
 import numpy as np
 
-from selfnav.plots import arena_figure, draw_arena, draw_path, new_figure, save_png, scan_figure
-from selfnav.reproduce.experiments import Plan
+from selfnav.evaluation.rollout import Trajectory
 from selfnav.reproduce.paper import paper_row
-from selfnav.reproduce.steps import StepCache
-from selfnav.reproduce.tasks import MODEL_DIR, TRAJECTORY_FILE, world_for
-from selfnav.rollout import Trajectory
+from selfnav.reproduce.plan import Plan
+from selfnav.reproduce.runner import StepCache
+from selfnav.reproduce.step_kinds import MODEL_DIR, TRAJECTORY_FILE, world_for
+from selfnav.viz.plots import arena_figure, draw_arena, draw_path, new_figure, save_png, scan_figure
 
 FIGURES = {
     "fig2": "fig2_images.png",
@@ -36,7 +36,7 @@ _METRICS = (
 
 def fig2_images(plan: Plan, path: Path) -> Path:
     """A scan at the initial start zone beside its 1x67 and 2x67 images."""
-    from selfnav.simulator import Simulator
+    from selfnav.sim.simulator import Simulator
 
     world = world_for(plan.profile.world_seed)
     sim = Simulator(world, seed=0)
@@ -52,7 +52,7 @@ def fig_a1_arena(plan: Plan, path: Path) -> Path:
 
 def fig_a2_training(plan: Plan, cache: StepCache, path: Path) -> Path:
     """Training curves of the 30 % training-bias network (the nearest bias if not run)."""
-    from selfnav.training import plot_curves, read_curves_csv
+    from selfnav.model.training import plot_curves, read_curves_csv
 
     biases = [r for r in plan.rows if r.experiment == "training_bias" and r.models]
     unsup = [r for r in biases if r.settings.get("training_set") == "biased"]

@@ -15,13 +15,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from selfnav.reproduce.experiments import Plan, plan
 from selfnav.reproduce.figures import write_figures
+from selfnav.reproduce.plan import Plan, plan
 from selfnav.reproduce.profiles import ReproduceProfile
 from selfnav.reproduce.report import write_report
 from selfnav.reproduce.results import collect_results, write_json
-from selfnav.reproduce.steps import Runner, RunStats
-from selfnav.reproduce.tasks import TASKS
+from selfnav.reproduce.runner import Runner, RunStats
+from selfnav.reproduce.step_kinds import TASKS
 
 CACHE_DIR = "cache"
 

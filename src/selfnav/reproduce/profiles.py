@@ -28,7 +28,7 @@ class ReproduceProfile:
         expert_good: good records the expert collects (the supervised benchmark's data).
         chunk_good: good records per collection chunk (shard); part of the data's identity.
         per_decision: training-set images per decision (the paper's 20,000).
-        train_profile: ``selfnav.training`` profile name (``paper`` or ``quick``).
+        train_profile: ``selfnav.model.training`` profile name (``paper`` or ``quick``).
         epochs: overrides the training profile's epochs (``None``: keep).
         learning_rate: overrides its learning rate (``None``: keep).
         batch_size: overrides its mini-batch (``None``: keep).
@@ -82,7 +82,7 @@ class ReproduceProfile:
                 raise ValueError(f"profile {name} must be a whole number > 0, got {value!r}")
         if self.unseen_worlds < 0:
             raise ValueError(f"profile unseen_worlds must be >= 0, got {self.unseen_worlds}")
-        from selfnav.training import PROFILES as TRAIN_PROFILES
+        from selfnav.model.training import PROFILES as TRAIN_PROFILES
 
         if self.train_profile not in TRAIN_PROFILES:
             raise ValueError(

@@ -13,7 +13,7 @@ import html
 from pathlib import Path
 from typing import Any
 
-from selfnav.records import FOLDERS
+from selfnav.data.records import FOLDERS
 from selfnav.reproduce.figures import FIGURES
 from selfnav.reproduce.paper import paper_row
 

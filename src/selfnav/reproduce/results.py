@@ -12,11 +12,11 @@ import math
 from pathlib import Path
 from typing import Any
 
-from selfnav.metrics import HEADLINE, RunMetrics, summarise
-from selfnav.reproduce.experiments import Plan, Row
+from selfnav.evaluation.metrics import HEADLINE, RunMetrics, summarise
 from selfnav.reproduce.paper import FINDINGS, PAPER_ROWS
-from selfnav.reproduce.steps import StepCache
-from selfnav.reproduce.tasks import RUN_FILE
+from selfnav.reproduce.plan import Plan, Row
+from selfnav.reproduce.runner import StepCache
+from selfnav.reproduce.step_kinds import RUN_FILE
 
 RESULTS_FORMAT = "selfnav-reproduce/1"
 _METRIC_FIELDS = tuple(RunMetrics.__dataclass_fields__)

@@ -19,12 +19,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from selfnav.decision import Decision
-from selfnav.kinematics import RobotConfig
-from selfnav.lidar import LidarConfig
-from selfnav.rollout import Trajectory
+from selfnav.evaluation.rollout import Trajectory
 from selfnav.ros import messages
 from selfnav.ros.heading import imu_bearing_deg, quaternion_yaw
 from selfnav.ros.laserscan import ScanError, ScanGeometry, laserscan_to_ranges, scan_geometry
+from selfnav.sim.kinematics import RobotConfig
+from selfnav.sim.lidar import LidarConfig
 
 Storage = Literal["mcap", "sqlite3"]
 SCAN_TOPIC, IMU_TOPIC, POSE_TOPIC = "/scan", "/imu", "/pose"
@@ -215,8 +215,8 @@ def import_bag(
 
     Bags without ``/pose`` give records at position (0, 0) with the heading's yaw.
     """
+    from selfnav.data.records import decision_table, write_shard
     from selfnav.frames import bearing_to_yaw
-    from selfnav.records import decision_table, write_shard
 
     driven = read_driven(bag, lidar, robot, **topics)
     n = len(driven)

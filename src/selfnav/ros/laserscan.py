@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from selfnav.lidar import LidarConfig
+from selfnav.sim.lidar import LidarConfig
 
 
 class ScanError(ValueError):

@@ -19,10 +19,10 @@ from numpy.typing import NDArray
 
 from selfnav.controllers.base import Controller
 from selfnav.decision import Decision
-from selfnav.kinematics import RobotConfig
-from selfnav.lidar import LidarConfig
 from selfnav.ros.heading import bearing_to_point_deg, imu_bearing_deg
 from selfnav.ros.laserscan import ScanError, laserscan_to_ranges
+from selfnav.sim.kinematics import RobotConfig
+from selfnav.sim.lidar import LidarConfig
 
 
 @dataclass(frozen=True)

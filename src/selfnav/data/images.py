@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from selfnav.frames import wrap_deg
-from selfnav.lidar import LidarConfig
+from selfnav.sim.lidar import LidarConfig
 
 Downsample = Literal["stride", "min"]
 

@@ -21,7 +21,7 @@ The columns (:data:`SCHEMA`; every one required):
 ``decision``        string                     ``STRAIGHT``/``LEFT``/``RIGHT``
 ``label``           string                     ``good``/``bad``
 ``source``          string                     ``unsupervised``/``expert``/``human``/``policy``
-``world_id``        string                     :attr:`selfnav.world.World.world_id`
+``world_id``        string                     :attr:`selfnav.sim.world.World.world_id`
 ``seed``            int64                      the seed of the job that made it
 ``episode``         int64                      run (between resets) it belongs to
 ``step``            int64                      decision point within that run, from 0
@@ -394,7 +394,7 @@ class Manifest:
     """What a records directory holds: the job that wrote it.
 
     Attributes:
-        world_id: :attr:`selfnav.world.World.world_id` of the world collected in.
+        world_id: :attr:`selfnav.sim.world.World.world_id` of the world collected in.
         mode: ``unsupervised`` or ``expert``.
         seed: the job's seed; chunk ``i`` uses ``SeedSequence(seed).spawn`` child ``i``.
         good: target number of good records in the directory.

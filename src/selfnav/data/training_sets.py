@@ -30,8 +30,8 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from selfnav.data.images import augment, scan_to_image
 from selfnav.decision import Decision
-from selfnav.images import augment, scan_to_image
 
 SECTORS = ("N", "E", "S", "W")
 DECISIONS = ("STRAIGHT", "LEFT", "RIGHT")

@@ -14,7 +14,7 @@ from numpy.typing import NDArray
 from tqdm.auto import tqdm
 
 from selfnav.controllers.base import Controller
-from selfnav.simulator import Simulator
+from selfnav.sim.simulator import Simulator
 
 RUN_FORMAT = "selfnav-run/1"
 

@@ -21,7 +21,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from selfnav.kinematics import advance_xyyaw
+from selfnav.sim.kinematics import advance_xyyaw
 
 _TOL = 1e-12
 _INF = math.inf

@@ -11,12 +11,12 @@ from pathlib import Path
 
 import numpy as np
 
+from selfnav.data.images import scan_to_image
 from selfnav.decision import Decision
+from selfnav.evaluation.rollout import Trajectory
 from selfnav.frames import Pose
-from selfnav.images import scan_to_image
-from selfnav.lidar import LidarConfig
-from selfnav.rollout import Trajectory
-from selfnav.world import World
+from selfnav.sim.lidar import LidarConfig
+from selfnav.sim.world import World
 
 
 def frame_indices(n: int, every: int = 1, max_frames: int = 300) -> np.ndarray:
@@ -43,7 +43,7 @@ def animate_run(
     from matplotlib.collections import LineCollection
     from matplotlib.patches import Circle
 
-    from selfnav.plots import draw_arena, new_figure, scan_points
+    from selfnav.viz.plots import draw_arena, new_figure, scan_points
 
     out = Path(out)
     if out.suffix not in (".gif", ".mp4"):

@@ -16,8 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from selfnav.reproduce.steps import Task
-from selfnav.world import World
+from selfnav.reproduce.runner import Task
+from selfnav.sim.world import World
 
 MODEL_DIR = "model"
 RUN_FILE = "run.json"
@@ -33,7 +33,7 @@ def world_for(seed: int) -> World:
 def collect_task(config: dict[str, Any], inputs: list[Path], out: Path, context: dict) -> dict:
     """Collect records into ``out/`` (resuming the shards a killed run left there)."""
     from selfnav.collection.job import CollectConfig, collect
-    from selfnav.records import read_manifest
+    from selfnav.data.records import read_manifest
 
     options = dict(config)
     world = world_for(int(options.pop("world_seed")))
@@ -66,7 +66,7 @@ def _fill_empty_folders(index, quotas: dict[str, int]) -> tuple[dict[str, int], 
     expert seldom drives straight while facing away from the goal). The images
     per decision stay as asked; the move is reported.
     """
-    from selfnav.datasets import DECISIONS, SECTORS, folder_name
+    from selfnav.data.training_sets import DECISIONS, SECTORS, folder_name
 
     present = set(np.char.add(np.char.add(index.sector.astype(str), "_"), index.decision))
     quotas = dict(quotas)
@@ -89,9 +89,9 @@ def _fill_empty_folders(index, quotas: dict[str, int]) -> tuple[dict[str, int], 
 
 def train_task(config: dict[str, Any], inputs: list[Path], out: Path, context: dict) -> dict:
     """Draw the training set from the input records and train one network into ``out/model``."""
-    from selfnav.datasets import build_training_set, folder_quotas, open_records
+    from selfnav.data.training_sets import build_training_set, folder_quotas, open_records
     from selfnav.model.spec import ModelSpec
-    from selfnav.training import profile, train_and_save
+    from selfnav.model.training import profile, train_and_save
 
     (records_dir,) = inputs
     spec = ModelSpec.from_image_type(config["image"], downsampling=config["downsampling"])
@@ -134,7 +134,7 @@ def train_task(config: dict[str, Any], inputs: list[Path], out: Path, context: d
 
 def evaluate_task(config: dict[str, Any], inputs: list[Path], out: Path, context: dict) -> dict:
     """One seed of the paper's protocol on one world; writes run.json and trajectory.npz."""
-    from selfnav.evaluation import UNSEEN_WORLD_SEED, run_one
+    from selfnav.evaluation.protocol import UNSEEN_WORLD_SEED, run_one
 
     controller = config["controller"]
     if controller == "cnn":

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from selfnav.reproduce.profiles import ReproduceProfile
-from selfnav.reproduce.steps import Step
+from selfnav.reproduce.runner import Step
 
 BASELINES = ("expert", "random", "vfh", "potential-field")
 EXPERIMENTS = ("training_bias", "output_bias", "baseline")

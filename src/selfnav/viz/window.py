@@ -16,15 +16,15 @@ from collections.abc import Iterator
 import numpy as np
 from numpy.typing import NDArray
 
+from selfnav.collection.manual import ManualSession
 from selfnav.controllers.base import Controller
+from selfnav.data.images import scan_to_image
 from selfnav.decision import Decision
+from selfnav.evaluation.rollout import Trajectory
 from selfnav.frames import Pose
-from selfnav.images import scan_to_image
-from selfnav.lidar import LidarConfig
-from selfnav.manual import ManualSession
-from selfnav.rollout import Trajectory
-from selfnav.simulator import Simulator
-from selfnav.world import World
+from selfnav.sim.lidar import LidarConfig
+from selfnav.sim.simulator import Simulator
+from selfnav.sim.world import World
 
 MAP_PX, PANEL_PX = 600, 320
 KEYS = {

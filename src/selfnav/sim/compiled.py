@@ -1,8 +1,8 @@
 """Compiled pieces both collectors share: one move, a random reset, the goal test.
 
-They reuse the simulator's own kernels (:func:`selfnav.collision.first_contact`
-and friends, :func:`selfnav.kinematics.advance_xyyaw`), so a move made here
-ends exactly where :meth:`selfnav.simulator.Simulator.step_many` puts it and
+They reuse the simulator's own kernels (:func:`selfnav.sim.collision.first_contact`
+and friends, :func:`selfnav.sim.kinematics.advance_xyyaw`), so a move made here
+ends exactly where :meth:`selfnav.sim.simulator.Simulator.step_many` puts it and
 collides exactly when it does. :class:`Arena` lays a world, a robot and a goal
 out as the flat arrays these kernels take.
 """
@@ -16,17 +16,17 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from selfnav.collision import (
+from selfnav.frames import goal_direction
+from selfnav.sim.collision import (
     CIRCLE,
     clearance,
     first_contact,
     first_contact_rectangle,
     rectangle_clearance,
 )
-from selfnav.frames import goal_direction
-from selfnav.kinematics import RobotConfig, advance_xyyaw
-from selfnav.simulator import GOAL_MARGIN_M
-from selfnav.world import World
+from selfnav.sim.kinematics import RobotConfig, advance_xyyaw
+from selfnav.sim.simulator import GOAL_MARGIN_M
+from selfnav.sim.world import World
 
 #: Attempts at a random reset before a start zone is declared too small for the robot.
 RESET_ATTEMPTS = 1000
@@ -37,7 +37,7 @@ class Arena:
     """A world, robot and goal as arrays for the compiled collectors.
 
     Attributes:
-        polygons, centres, radii: the world's obstacles (see :class:`selfnav.obstacles.Obstacles`).
+        polygons, centres, radii: the world's obstacles (see :class:`selfnav.sim.obstacles.Obstacles`).
         moves: (4, 2) ``[linear_m, angular_rad]`` by decision number (row 0 unused).
         bumper: ``[kind, radius_m, half_length_m, half_width_m]``.
         zones: (k, 3) start zones ``[x, y, r]`` in metres.

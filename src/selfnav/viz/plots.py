@@ -17,10 +17,10 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Polygon
 from numpy.typing import NDArray
 
+from selfnav.data.images import scan_to_image
 from selfnav.frames import Pose
-from selfnav.images import scan_to_image
-from selfnav.lidar import LidarConfig
-from selfnav.world import World
+from selfnav.sim.lidar import LidarConfig
+from selfnav.sim.world import World
 
 TILE_M = 0.5
 BOX_COLOUR = "#8b5a2b"

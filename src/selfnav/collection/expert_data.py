@@ -12,12 +12,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from selfnav.collection.kernels import Arena, at_goal, move, random_reset
 from selfnav.collection.unsupervised import RawRecords
-from selfnav.expert import Expert, ExpertConfig
+from selfnav.controllers.expert import Expert, ExpertConfig
 from selfnav.frames import Sector, sector_of, yaw_to_bearing_deg
-from selfnav.kinematics import RobotConfig
-from selfnav.world import World
+from selfnav.sim.compiled import Arena, at_goal, move, random_reset
+from selfnav.sim.kinematics import RobotConfig
+from selfnav.sim.world import World
 
 #: Counter names of the expert walk.
 COUNTERS = ("decisions", "collisions", "goal_arrivals", "north_resets", "episodes", "bad")

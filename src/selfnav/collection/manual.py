@@ -16,7 +16,7 @@ import numpy as np
 
 from selfnav.decision import Decision
 from selfnav.frames import Sector, sector_of
-from selfnav.simulator import Simulator, StepResult
+from selfnav.sim.simulator import Simulator, StepResult
 
 
 class ManualSession:
@@ -106,7 +106,7 @@ class ManualSession:
         if not self._rows or self.out is None:
             self._rows.clear()
             return None
-        from selfnav.records import decision_table, write_shard
+        from selfnav.data.records import decision_table, write_shard
 
         ranges, x, y, yaw, bearing, decision, good, episode, step = zip(*self._rows, strict=True)
         table = decision_table(

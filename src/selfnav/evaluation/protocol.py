@@ -22,10 +22,10 @@ from typing import Any
 import numpy as np
 
 from selfnav.controllers.registry import NEEDS_SIM, SEEDED, load_controller
-from selfnav.metrics import HEADLINE, RunMetrics, run_metrics, summarise
-from selfnav.rollout import Trajectory, drive
-from selfnav.simulator import Simulator
-from selfnav.world import World
+from selfnav.evaluation.metrics import HEADLINE, RunMetrics, run_metrics, summarise
+from selfnav.evaluation.rollout import Trajectory, drive
+from selfnav.sim.simulator import Simulator
+from selfnav.sim.world import World
 
 EVALUATION_FORMAT = "selfnav-evaluation/1"
 #: Unseen world k is ``World.generate(seed=UNSEEN_WORLD_SEED + k)``.
@@ -217,7 +217,7 @@ def evaluate(
 
 def plot_trajectories(evaluation: Evaluation, path: str | Path, title: str | None = None) -> Path:
     """Every seed's path on the training world, one colour each: the paper's Figure 6."""
-    from selfnav.plots import arena_figure, draw_path, save_png
+    from selfnav.viz.plots import arena_figure, draw_path, save_png
 
     fig = arena_figure(evaluation.world)
     ax = fig.axes[0]

@@ -15,9 +15,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from selfnav.collision import _point_polygon_distance
-from selfnav.obstacles import box_polygons
-from selfnav.world import Box, StartZone, World, WorldError
+from selfnav.sim.collision import _point_polygon_distance
+from selfnav.sim.obstacles import box_polygons
+from selfnav.sim.world import Box, StartZone, World, WorldError
 
 
 @dataclass(frozen=True)

@@ -140,7 +140,7 @@ def _worker_init() -> None:  # pragma: no cover - runs in worker processes
 def _pool_context():
     if "forkserver" in get_all_start_methods():
         ctx = get_context("forkserver")
-        ctx.set_forkserver_preload(["selfnav.reproduce.tasks"])
+        ctx.set_forkserver_preload(["selfnav.reproduce.step_kinds"])
         return ctx
     return get_context("spawn")
 

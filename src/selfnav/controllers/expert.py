@@ -28,12 +28,12 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from selfnav.collection.kernels import Arena, move
-from selfnav.collision import CIRCLE, clearance, rectangle_clearance
 from selfnav.decision import Decision
 from selfnav.frames import Pose
-from selfnav.kinematics import RobotConfig
-from selfnav.world import World
+from selfnav.sim.collision import CIRCLE, clearance, rectangle_clearance
+from selfnav.sim.compiled import Arena, move
+from selfnav.sim.kinematics import RobotConfig
+from selfnav.sim.world import World
 
 #: Survival outweighs any score: sequences are ranked by moves survived first.
 _SURVIVAL = 1000.0

@@ -55,7 +55,7 @@ class RobotConfig:
         loops: control loops per decision (the paper's 100).
         loop_period_s: one control loop, seconds (32 ms: Webots' default step).
         bumper: ``"circle"`` (exact swept test) or ``"rectangle"`` (conservative:
-            may stop up to 6 mm early, never misses; see :mod:`selfnav.collision`).
+            may stop up to 6 mm early, never misses; see :mod:`selfnav.sim.collision`).
         bumper_radius_m: radius of the circular bumper, centred on the robot.
         bumper_length_m: rectangle bumper size along the robot's forward axis.
         bumper_width_m: rectangle bumper size across the robot.

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from selfnav.datasets import TrainingSet
+from selfnav.data.training_sets import TrainingSet
 from selfnav.model.spec import ModelSpec
 
 
@@ -247,7 +247,7 @@ def read_curves_csv(path: str | Path) -> list[dict]:
 
 def plot_curves(curves: list[dict], path: str | Path, title: str = "training progress") -> Path:
     """Accuracy and loss against iteration, training and validation: the paper's Figure A2."""
-    from selfnav.plots import new_figure, save_png
+    from selfnav.viz.plots import new_figure, save_png
 
     it = np.array([c["iteration"] for c in curves], dtype=float)
     fig = new_figure((8, 6))

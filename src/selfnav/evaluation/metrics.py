@@ -21,8 +21,8 @@ from typing import Any
 
 import numpy as np
 
+from selfnav.evaluation.rollout import Trajectory
 from selfnav.frames import SECTOR_HALF_WIDTH_DEG, goal_direction, heading_offset_deg
-from selfnav.rollout import Trajectory
 
 #: The headline figures, in report order.
 HEADLINE = ("direction", "north_time", "collision_avoidance")

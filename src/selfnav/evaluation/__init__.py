@@ -1,0 +1,1 @@
+"""Judging controllers: the run loop, per-run metrics, and the paper's evaluation protocol."""

@@ -1,0 +1,230 @@
+"""The 2-D lidar: exact ray casting against obstacle polygons, and a noise model.
+
+Ranges follow REP 117: ``+inf`` where nothing is within ``max_range_m``, ``-inf``
+closer than ``min_range_m``, ``NaN`` for an invalid (dropped) return. Beams are
+laid out as in a ``sensor_msgs/LaserScan``: beam ``i`` points at
+``angle_min + i * angle_increment`` counter-clockwise from the robot's forward axis.
+
+The caster works edge by edge instead of beam by beam: an edge that faces the
+robot and lies within range covers a contiguous run of beams, found from its two
+endpoint angles, so each beam is tested only against the few edges in front of it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+from selfnav.sim.collision import _point_segment_distance
+from selfnav.sim.obstacles import Obstacles
+
+_TWO_PI = 2.0 * math.pi
+
+
+@dataclass(frozen=True)
+class LidarConfig:
+    """A planar scanner, by default the Hokuyo URG-04LX as the paper simulated it.
+
+    Attributes:
+        beams: number of beams across the field of view.
+        fov_deg: field of view, degrees, centred on the robot's forward axis.
+        max_range_m: longest range returned; beyond it, ``+inf``.
+        min_range_m: shortest range returned; closer, ``-inf``.
+        noise: add the URG-04LX accuracy model (off: exact ranges).
+        near_sigma_m: 1-sigma range error up to ``near_limit_m`` (datasheet: 10 mm).
+        near_limit_m: range below which the error is absolute, metres.
+        far_sigma_fraction: 1-sigma range error beyond it, as a fraction of range (1 %).
+        dropout_prob: chance that a beam returns ``NaN``.
+    """
+
+    beams: int = 667
+    fov_deg: float = 240.0
+    max_range_m: float = 5.6
+    min_range_m: float = 0.02
+    noise: bool = False
+    near_sigma_m: float = 0.01
+    near_limit_m: float = 1.0
+    far_sigma_fraction: float = 0.01
+    dropout_prob: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.beams < 2:
+            raise ValueError(f"LidarConfig.beams must be >= 2, got {self.beams}")
+        if not 0 < self.fov_deg < 360:
+            raise ValueError(f"LidarConfig.fov_deg must be in (0, 360), got {self.fov_deg}")
+        if not 0 <= self.min_range_m < self.max_range_m:
+            raise ValueError("LidarConfig needs 0 <= min_range_m < max_range_m")
+        if not 0 <= self.dropout_prob <= 1:
+            raise ValueError(f"LidarConfig.dropout_prob must be in [0, 1], got {self.dropout_prob}")
+
+    @property
+    def angle_min(self) -> float:
+        """Angle of beam 0, radians (LaserScan ``angle_min``)."""
+        return -math.radians(self.fov_deg) / 2.0
+
+    @property
+    def angle_increment(self) -> float:
+        """Angle between beams, radians (LaserScan ``angle_increment``)."""
+        return math.radians(self.fov_deg) / (self.beams - 1)
+
+    def angles(self) -> NDArray[np.float64]:
+        """Every beam's angle, radians, counter-clockwise from forward."""
+        return self.angle_min + np.arange(self.beams, dtype=np.float64) * self.angle_increment
+
+
+@njit(cache=True)
+def _cast_run(lo, hi, ax, ay, ex, ey, cos_b, sin_b, angle_min, inc, out):  # pragma: no cover
+    """Intersect beams whose angles lie in [lo, hi] with the edge a + u e (robot frame)."""
+    n = out.shape[0]
+    i0 = max(0, int(math.floor((lo - angle_min) / inc)))
+    i1 = min(n - 1, int(math.ceil((hi - angle_min) / inc)))
+    for i in range(i0, i1 + 1):
+        dx, dy = cos_b[i], sin_b[i]
+        denom = dx * ey - dy * ex
+        if abs(denom) < 1e-15:
+            continue
+        t = (ax * ey - ay * ex) / denom
+        u = (ax * dy - ay * dx) / denom
+        if -1e-12 <= u <= 1.0 + 1e-12 and 0.0 < t < out[i]:
+            out[i] = t
+
+
+@njit(cache=True)
+def cast_scan(
+    x, y, yaw, cos_b, sin_b, angle_min, inc, max_range, min_range, polygons, centres, radii, out
+):  # pragma: no cover - compiled
+    """Fill ``out`` with exact ranges from pose (x, y, yaw), REP 117 encoded."""
+    for i in range(out.shape[0]):
+        out[i] = math.inf
+    cyaw, syaw = math.cos(yaw), math.sin(yaw)
+    for k in range(polygons.shape[0]):
+        if math.hypot(centres[k, 0] - x, centres[k, 1] - y) - radii[k] > max_range:
+            continue
+        for e in range(4):
+            wx, wy = polygons[k, e, 0] - x, polygons[k, e, 1] - y
+            ax, ay = cyaw * wx + syaw * wy, -syaw * wx + cyaw * wy
+            wx, wy = polygons[k, (e + 1) % 4, 0] - x, polygons[k, (e + 1) % 4, 1] - y
+            bx, by = cyaw * wx + syaw * wy, -syaw * wx + cyaw * wy
+            ex, ey = bx - ax, by - ay
+            if ex * ay - ey * ax <= 0.0:  # back face, or seen edge-on
+                continue
+            if _point_segment_distance(0.0, 0.0, ax, ay, bx, by) > max_range:
+                continue
+            lo = math.atan2(ay, ax)
+            span = math.atan2(by, bx) - lo
+            span = math.pi - (math.pi - span) % _TWO_PI
+            if span < 0.0:
+                lo, span = lo + span, -span
+                lo = math.pi - (math.pi - lo) % _TWO_PI
+            # [lo, lo + span] may pass +pi; its part beyond wraps to the negative side.
+            _cast_run(lo, lo + span, ax, ay, ex, ey, cos_b, sin_b, angle_min, inc, out)
+            if lo + span > math.pi:
+                _cast_run(
+                    lo - _TWO_PI,
+                    lo + span - _TWO_PI,
+                    ax,
+                    ay,
+                    ex,
+                    ey,
+                    cos_b,
+                    sin_b,
+                    angle_min,
+                    inc,
+                    out,
+                )
+    for i in range(out.shape[0]):
+        if out[i] > max_range:
+            out[i] = math.inf
+        elif out[i] < min_range:
+            out[i] = -math.inf
+
+
+@njit(cache=True)
+def cast_scans(
+    poses, cos_b, sin_b, angle_min, inc, max_range, min_range, polygons, centres, radii, out
+):  # pragma: no cover - compiled
+    """:func:`cast_scan` for every row of poses (n, 3) into out (n, beams)."""
+    for i in range(poses.shape[0]):
+        cast_scan(
+            poses[i, 0],
+            poses[i, 1],
+            poses[i, 2],
+            cos_b,
+            sin_b,
+            angle_min,
+            inc,
+            max_range,
+            min_range,
+            polygons,
+            centres,
+            radii,
+            out[i],
+        )
+
+
+class Lidar:
+    """A lidar bound to one world's obstacles: exact scans, optionally with noise."""
+
+    def __init__(self, obstacles: Obstacles, config: LidarConfig | None = None) -> None:
+        self.config = config or LidarConfig()
+        self.obstacles = obstacles
+        angles = self.config.angles()
+        self._cos = np.ascontiguousarray(np.cos(angles))
+        self._sin = np.ascontiguousarray(np.sin(angles))
+
+    def _args(self) -> tuple:
+        c, o = self.config, self.obstacles
+        return (
+            self._cos,
+            self._sin,
+            c.angle_min,
+            c.angle_increment,
+            c.max_range_m,
+            c.min_range_m,
+            o.polygons,
+            o.centres,
+            o.radii,
+        )
+
+    def scan(
+        self, x: float, y: float, yaw: float, rng: np.random.Generator | None = None
+    ) -> NDArray[np.float64]:
+        """One scan from a pose; noise is drawn from ``rng`` when the model is on."""
+        out = np.empty(self.config.beams)
+        cast_scan(float(x), float(y), float(yaw), *self._args(), out)
+        return self.add_noise(out, rng)
+
+    def scan_many(
+        self, poses: NDArray[np.float64], rng: np.random.Generator | None = None
+    ) -> NDArray[np.float64]:
+        """Scans (n, beams) from poses (n, 3) ``[x, y, yaw]`` in one compiled call."""
+        poses = np.ascontiguousarray(poses, dtype=np.float64)
+        if poses.ndim != 2 or poses.shape[1] != 3:
+            raise ValueError(f"poses must have shape (n, 3), got {poses.shape}")
+        out = np.empty((poses.shape[0], self.config.beams))
+        cast_scans(poses, *self._args(), out)
+        return self.add_noise(out, rng)
+
+    def add_noise(
+        self, ranges: NDArray[np.float64], rng: np.random.Generator | None
+    ) -> NDArray[np.float64]:
+        """Apply the accuracy and dropout model in place (no-op when it is off)."""
+        c = self.config
+        if not c.noise and c.dropout_prob == 0:
+            return ranges
+        if rng is None:
+            raise ValueError("a lidar with noise or dropouts needs a numpy Generator (rng)")
+        if c.noise:
+            finite = np.isfinite(ranges)
+            r = ranges[finite]
+            sigma = np.where(r <= c.near_limit_m, c.near_sigma_m, c.far_sigma_fraction * r)
+            r = r + rng.normal(0.0, 1.0, size=r.shape) * sigma
+            r = np.where(r > c.max_range_m, np.inf, np.where(r < c.min_range_m, -np.inf, r))
+            ranges[finite] = r
+        if c.dropout_prob > 0:
+            ranges[rng.random(ranges.shape) < c.dropout_prob] = np.nan
+        return ranges

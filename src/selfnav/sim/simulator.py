@@ -1,0 +1,193 @@
+"""The simulator: one robot in one world, stepping by decisions and scanning.
+
+It holds the robot's pose and its own seeded ``numpy.random.Generator``; every
+random draw (reset zone and yaw, sensor noise) comes from it, so a seed fixes a
+run. Batch forms scan or move many poses in one compiled call, which is what
+makes data collection fast.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from selfnav.decision import Decision
+from selfnav.frames import Pose, bearing_to_yaw, goal_direction
+from selfnav.sim.collision import rectangle_clearance, sweep_many
+from selfnav.sim.compass import CompassConfig, read_bearing_deg
+from selfnav.sim.kinematics import RobotConfig
+from selfnav.sim.lidar import Lidar, LidarConfig
+from selfnav.sim.world import World
+
+#: The robot "reaches the goal end" within this distance of the far wall, metres.
+GOAL_MARGIN_M = 1.0
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """What one decision did.
+
+    Attributes:
+        decision: the move executed.
+        start: pose before the move.
+        pose: pose after it: the end of the arc, or the point of first contact.
+        collided: whether the bumper touched anything anywhere along the arc.
+        path_length_m: distance the robot centre actually travelled.
+        reached_goal: whether the robot ended within the goal margin of the far wall.
+    """
+
+    decision: Decision
+    start: Pose
+    pose: Pose
+    collided: bool
+    path_length_m: float
+    reached_goal: bool
+
+
+class Simulator:
+    """A differential-drive robot with a lidar and a compass in a static world."""
+
+    def __init__(
+        self,
+        world: World,
+        seed: int | None = None,
+        *,
+        robot: RobotConfig | None = None,
+        lidar: LidarConfig | None = None,
+        compass: CompassConfig | None = None,
+        goal_bearing_deg: float = 0.0,
+        goal_margin_m: float = GOAL_MARGIN_M,
+    ) -> None:
+        if not math.isfinite(goal_bearing_deg):
+            raise ValueError(f"goal_bearing_deg must be finite, got {goal_bearing_deg!r}")
+        self.world = world
+        self.robot = robot or RobotConfig()
+        self._bumper = self.robot.bumper_array()
+        self.lidar = Lidar(world.obstacles, lidar)
+        self.compass = compass or CompassConfig()
+        self.goal_bearing_deg = float(goal_bearing_deg)
+        self.goal_margin_m = goal_margin_m
+        self.rng = np.random.default_rng(seed)
+        self._moves = self.robot.move_table()
+        gx, gy = goal_direction(self.goal_bearing_deg)
+        corners = np.array(
+            [[0, 0], [world.width, 0], [0, world.length], [world.width, world.length]]
+        )
+        self._goal_axis = (gx, gy)
+        self._goal_limit = float((corners @ np.array([gx, gy])).max()) - goal_margin_m
+        zone = world.start_zones[0]
+        self._pose = self._checked(Pose(zone.x, zone.y, bearing_to_yaw(self.goal_bearing_deg)))
+
+    # -- state ---------------------------------------------------------------
+    @property
+    def pose(self) -> Pose:
+        """The robot's true pose (what the beacon system measures on the real robot)."""
+        return self._pose
+
+    @property
+    def bearing_deg(self) -> float:
+        """A magnetometer reading: compass bearing, degrees CW from north, maybe noisy."""
+        return read_bearing_deg(self._pose.yaw, self.compass, self.rng)
+
+    def fits(self, pose: Pose) -> bool:
+        """Whether the robot's bumper fits at ``pose`` without touching anything."""
+        if self.robot.bumper == "circle":
+            return self.world.is_free(pose, self.robot.bumper_radius_m)
+        o = self.world.obstacles
+        half_length, half_width = self._bumper[2], self._bumper[3]
+        gap = rectangle_clearance(
+            pose.x, pose.y, pose.yaw, half_length, half_width, o.polygons, o.centres, o.radii
+        )
+        return gap > 0.0
+
+    def _checked(self, pose: Pose) -> Pose:
+        if not self.fits(pose):
+            raise ValueError(
+                f"pose ({pose.x:.3f}, {pose.y:.3f}) is not free: the bumper would touch a box "
+                "or wall there, or it lies outside the arena"
+            )
+        return pose
+
+    def reset(self, pose: Pose | None = None) -> Pose:
+        """Put the robot at ``pose``, or in a random start zone with a random yaw.
+
+        A random reset picks a zone uniformly, a point uniformly inside its disk
+        where the bumper fits, and a yaw uniformly in [-pi, pi).
+        """
+        if pose is not None:
+            self._pose = self._checked(pose)
+            return self._pose
+        zones = self.world.start_zones
+        for _ in range(1000):
+            zone = zones[self.rng.integers(len(zones))]
+            radius = zone.r * math.sqrt(self.rng.random())
+            angle = self.rng.uniform(-math.pi, math.pi)
+            yaw = self.rng.uniform(-math.pi, math.pi)
+            candidate = Pose(
+                zone.x + radius * math.cos(angle), zone.y + radius * math.sin(angle), yaw
+            )
+            if self.fits(candidate):
+                self._pose = candidate
+                return candidate
+        raise RuntimeError("no start zone has room for the robot's bumper")
+
+    # -- sensing -------------------------------------------------------------
+    def scan(self) -> NDArray[np.float64]:
+        """A lidar scan from the current pose: (beams,) metres, REP 117 encoded."""
+        p = self._pose
+        return self.lidar.scan(p.x, p.y, p.yaw, self.rng)
+
+    def scan_many(self, poses: ArrayLike) -> NDArray[np.float64]:
+        """Scans (n, beams) from poses (n, 3) ``[x, y, yaw]``; the robot does not move."""
+        return self.lidar.scan_many(np.asarray(poses, dtype=np.float64), self.rng)
+
+    # -- motion --------------------------------------------------------------
+    def at_goal(self, pose: Pose) -> bool:
+        """Whether ``pose`` is within the goal margin of the far wall along the goal bearing."""
+        gx, gy = self._goal_axis
+        return gx * pose.x + gy * pose.y >= self._goal_limit
+
+    def step(self, decision: Decision | int | str) -> StepResult:
+        """Drive one decision's arc; stop at the first contact if there is one."""
+        decision = Decision.parse(decision)
+        start = self._pose
+        ends, hit, travelled = self._sweep(start.as_array()[None], self._moves[int(decision)][None])
+        self._pose = Pose.from_array(ends[0])
+        return StepResult(
+            decision, start, self._pose, bool(hit[0]), float(travelled[0]), self.at_goal(self._pose)
+        )
+
+    def _sweep(self, poses: NDArray, moves: NDArray):
+        o = self.world.obstacles
+        return sweep_many(
+            poses,
+            np.ascontiguousarray(moves),
+            self._bumper,
+            o.polygons,
+            o.centres,
+            o.radii,
+        )
+
+    def step_many(
+        self, poses: ArrayLike, decisions: ArrayLike
+    ) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.float64]]:
+        """Move many robots at once; the simulator's own robot does not move.
+
+        Args:
+            poses: (n, 3) start poses ``[x, y, yaw]``.
+            decisions: (n,) decision numbers 1..3.
+
+        Returns:
+            End poses (n, 3) (at first contact for collisions), collided (n,),
+            path lengths (n,) in metres.
+        """
+        poses = np.ascontiguousarray(poses, dtype=np.float64)
+        if poses.ndim != 2 or poses.shape[1] != 3:
+            raise ValueError(f"poses must have shape (n, 3), got {poses.shape}")
+        d = np.asarray(decisions)
+        if d.shape != (len(poses),) or d.dtype.kind not in "iu" or not np.isin(d, (1, 2, 3)).all():
+            raise ValueError("decisions must be an (n,) array of 1 (STRAIGHT), 2 (LEFT), 3 (RIGHT)")
+        return self._sweep(poses, self._moves[d.astype(np.intp)])

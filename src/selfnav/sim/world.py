@@ -1,0 +1,261 @@
+"""The world model: a walled rectangular arena, boxes, and start zones.
+
+Worlds round-trip through the ``selfnav-world/1`` JSON format; loading validates
+every field and names the one at fault. The paper's arena comes from
+:func:`selfnav.sim.worldgen.generate_arena` (``World.generate``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from selfnav.frames import Pose
+from selfnav.sim.collision import _point_polygon_distance, as_points, clearance_many
+from selfnav.sim.obstacles import Obstacles, box_polygons
+
+FORMAT = "selfnav-world/1"
+_TOL = 1e-9
+
+
+class WorldError(ValueError):
+    """A world description that is malformed or physically impossible."""
+
+
+@dataclass(frozen=True)
+class Box:
+    """A box obstacle: centre (m), size along its own x and y (m), yaw (rad)."""
+
+    x: float
+    y: float
+    w: float
+    h: float
+    yaw: float = 0.0
+
+    def as_row(self) -> list[float]:
+        """``[x, y, w, h, yaw]``."""
+        return [self.x, self.y, self.w, self.h, self.yaw]
+
+
+@dataclass(frozen=True)
+class StartZone:
+    """A circular, box-free zone a reset may put the robot in: centre and radius, m."""
+
+    x: float
+    y: float
+    r: float
+
+
+def _number(raw: Any, where: str) -> float:
+    if isinstance(raw, bool) or not isinstance(raw, (int, float)):
+        raise WorldError(f"{where}: expected a number, got {raw!r}")
+    try:
+        value = float(raw)
+    except OverflowError:  # a JSON integer beyond the float range
+        value = math.inf
+    if not math.isfinite(value):
+        raise WorldError(f"{where}: must be finite, got {raw!r}")
+    return value
+
+
+def _record(raw: Any, where: str, fields: tuple[str, ...], optional: dict[str, float]) -> dict:
+    if not isinstance(raw, dict):
+        raise WorldError(f"{where}: expected an object, got {type(raw).__name__}")
+    unknown = set(raw) - set(fields) - set(optional)
+    if unknown:
+        raise WorldError(f"{where}: unknown field(s) {sorted(unknown)}")
+    values = {}
+    for name in fields:
+        if name not in raw:
+            raise WorldError(f"{where}.{name}: missing")
+        values[name] = _number(raw[name], f"{where}.{name}")
+    for name, default in optional.items():
+        values[name] = _number(raw.get(name, default), f"{where}.{name}")
+    return values
+
+
+@dataclass(frozen=True)
+class World:
+    """A walled ``width`` (x) by ``length`` (y) arena in metres, with boxes and start zones.
+
+    The first start zone is the initial one. Built worlds are always valid:
+    the constructor runs the same checks as loading.
+    """
+
+    width: float
+    length: float
+    boxes: tuple[Box, ...] = ()
+    start_zones: tuple[StartZone, ...] = field(default_factory=tuple)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "boxes", tuple(self.boxes))
+        object.__setattr__(self, "start_zones", tuple(self.start_zones))
+        self._validate()
+        # Plain floats everywhere, so a world typed with ints (or numpy scalars) serialises
+        # to the same canonical bytes as the equal world typed with floats.
+        object.__setattr__(self, "width", float(self.width))
+        object.__setattr__(self, "length", float(self.length))
+        object.__setattr__(
+            self, "boxes", tuple(Box(*(float(v) for v in b.as_row())) for b in self.boxes)
+        )
+        object.__setattr__(
+            self,
+            "start_zones",
+            tuple(StartZone(float(z.x), float(z.y), float(z.r)) for z in self.start_zones),
+        )
+
+    # -- validation -------------------------------------------------------------
+    def _validate(self) -> None:
+        for name in ("width", "length"):
+            value = _number(getattr(self, name), name)
+            if value <= 0:
+                raise WorldError(f"{name}: must be > 0, got {value}")
+        for i, box in enumerate(self.boxes):
+            where = f"boxes[{i}]"
+            for name in ("x", "y", "w", "h", "yaw"):
+                _number(getattr(box, name), f"{where}.{name}")
+            for name in ("w", "h"):
+                if getattr(box, name) <= 0:
+                    raise WorldError(f"{where}.{name}: size must be > 0, got {getattr(box, name)}")
+            corners = box_polygons(np.array(box.as_row()))[0]
+            if (
+                corners[:, 0].min() < -_TOL
+                or corners[:, 0].max() > self.width + _TOL
+                or corners[:, 1].min() < -_TOL
+                or corners[:, 1].max() > self.length + _TOL
+            ):
+                raise WorldError(
+                    f"{where}: box at ({box.x}, {box.y}) size {box.w} x {box.h} reaches outside "
+                    f"the {self.width} x {self.length} m arena"
+                )
+        if not self.start_zones:
+            raise WorldError("start_zones: at least one start zone is needed")
+        polygons = self.obstacles.polygons[: self.obstacles.n_boxes]
+        for i, zone in enumerate(self.start_zones):
+            where = f"start_zones[{i}]"
+            for name in ("x", "y", "r"):
+                _number(getattr(zone, name), f"{where}.{name}")
+            if zone.r <= 0:
+                raise WorldError(f"{where}.r: radius must be > 0, got {zone.r}")
+            if (
+                zone.x - zone.r < -_TOL
+                or zone.x + zone.r > self.width + _TOL
+                or zone.y - zone.r < -_TOL
+                or zone.y + zone.r > self.length + _TOL
+            ):
+                raise WorldError(f"{where}: zone at ({zone.x}, {zone.y}) reaches outside the arena")
+            for k, poly in enumerate(polygons):
+                if _point_polygon_distance(zone.x, zone.y, poly) < zone.r - _TOL:
+                    raise WorldError(f"{where}: zone at ({zone.x}, {zone.y}) overlaps boxes[{k}]")
+
+    # -- geometry ---------------------------------------------------------------
+    @cached_property
+    def obstacles(self) -> Obstacles:
+        """Boxes and walls as polygons for the lidar and collision kernels."""
+        rows = np.array([b.as_row() for b in self.boxes], dtype=np.float64).reshape(-1, 5)
+        return Obstacles.from_boxes(rows, self.width, self.length)
+
+    def clearance(self, points: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Distance (m) from each point (n, 2) to the nearest box or wall; 0 inside one."""
+        o = self.obstacles
+        return clearance_many(as_points(points), o.polygons, o.centres, o.radii)
+
+    def is_free(self, pose: Pose | tuple[float, float] | NDArray, radius_m: float = 0.30) -> bool:
+        """Whether a robot whose bumper has radius ``radius_m`` fits at ``pose`` untouched."""
+        xy = (pose.x, pose.y) if isinstance(pose, Pose) else tuple(np.asarray(pose)[:2])
+        x, y = float(xy[0]), float(xy[1])
+        inside = 0.0 <= x <= self.width and 0.0 <= y <= self.length
+        return bool(inside and self.clearance(np.array([[x, y]]))[0] > radius_m)
+
+    # -- (de)serialisation -------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        """The ``selfnav-world/1`` dictionary."""
+        return {
+            "format": FORMAT,
+            "width": self.width,
+            "length": self.length,
+            "boxes": [{"x": b.x, "y": b.y, "w": b.w, "h": b.h, "yaw": b.yaw} for b in self.boxes],
+            "start_zones": [{"x": z.x, "y": z.y, "r": z.r} for z in self.start_zones],
+        }
+
+    @classmethod
+    def from_dict(cls, data: Any) -> World:
+        """Build and validate a world from a ``selfnav-world/1`` dictionary."""
+        if not isinstance(data, dict):
+            raise WorldError(f"a world must be a JSON object, got {type(data).__name__}")
+        fmt = data.get("format")
+        if fmt != FORMAT:
+            raise WorldError(f"format: expected {FORMAT!r}, got {fmt!r}")
+        unknown = set(data) - {"format", "width", "length", "boxes", "start_zones"}
+        if unknown:
+            raise WorldError(f"unknown top-level field(s) {sorted(unknown)}")
+        for name in ("width", "length", "boxes", "start_zones"):
+            if name not in data:
+                raise WorldError(f"{name}: missing")
+        for name in ("boxes", "start_zones"):
+            if not isinstance(data[name], list):
+                raise WorldError(f"{name}: expected a list, got {type(data[name]).__name__}")
+        boxes = tuple(
+            Box(**_record(b, f"boxes[{i}]", ("x", "y", "w", "h"), {"yaw": 0.0}))
+            for i, b in enumerate(data["boxes"])
+        )
+        zones = tuple(
+            StartZone(**_record(z, f"start_zones[{i}]", ("x", "y", "r"), {}))
+            for i, z in enumerate(data["start_zones"])
+        )
+        return cls(_number(data["width"], "width"), _number(data["length"], "length"), boxes, zones)
+
+    def to_json(self) -> str:
+        """Canonical JSON text: the same world always gives the same bytes."""
+        return json.dumps(self.to_dict(), indent=1) + "\n"
+
+    @classmethod
+    def from_json(cls, text: str, source: str = "<string>") -> World:
+        """Parse and validate JSON text; errors name ``source``."""
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise WorldError(
+                f"{source}: not valid JSON ({exc.msg} at line {exc.lineno}, column {exc.colno})"
+            ) from None
+        try:
+            return cls.from_dict(data)
+        except WorldError as exc:
+            raise WorldError(f"{source}: {exc}") from None
+
+    def save(self, path: str | Path) -> None:
+        """Write the world as JSON, atomically (a temporary file, then a rename)."""
+        path = Path(path)
+        tmp = path.with_name(path.name + ".tmp")
+        tmp.write_text(self.to_json())
+        tmp.replace(path)
+
+    @classmethod
+    def load(cls, path: str | Path) -> World:
+        """Read and validate a ``selfnav-world/1`` JSON file."""
+        path = Path(path)
+        try:
+            text = path.read_text()
+        except OSError as exc:
+            raise WorldError(f"{path}: cannot read ({exc.strerror})") from None
+        return cls.from_json(text, source=str(path))
+
+    @property
+    def world_id(self) -> str:
+        """A short content hash: records carry it so data from two worlds never mix."""
+        return hashlib.sha256(self.to_json().encode()).hexdigest()[:16]
+
+    @classmethod
+    def generate(cls, seed: int = 0, **options: Any) -> World:
+        """The paper's arena, seeded; see :class:`selfnav.sim.worldgen.ArenaConfig` for options."""
+        from selfnav.sim.worldgen import ArenaConfig, generate_arena
+
+        return generate_arena(seed, ArenaConfig(**options))

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from selfnav import vocabulary
 from selfnav.cli import main
 from selfnav.data import records
 
@@ -47,7 +48,7 @@ def test_collect_prints_rates_and_folder_counts(tmp_path, world_file, capsys):
     captured = capsys.readouterr()
     report = json.loads(captured.out.strip().splitlines()[-1])
     assert report["good"] == 60 and report["mode"] == "expert"
-    assert set(report["folders"]) == set(records.FOLDERS)
+    assert set(report["folders"]) == set(vocabulary.FOLDERS)
     assert "good/s" in captured.err  # the progress bar
     assert set(records.read_records(out).column("source").to_pylist()) == {"expert"}
 
@@ -112,14 +113,14 @@ def test_export_images_writes_twelve_folders_of_pngs(unsupervised, tmp_path, cap
     assert main(["export-images", str(unsupervised), "--image", kind, "--out", str(out)]) == 0
     report = json.loads(capsys.readouterr().out)
     folders = sorted(p.name for p in out.iterdir() if p.is_dir())
-    assert folders == sorted(records.FOLDERS)
+    assert folders == sorted(vocabulary.FOLDERS)
     assert report["images"] == 300 and report["augmented"] == 0
     pngs = sorted(out.glob("*/*.png"))
     assert len(pngs) == 300
     with Image.open(pngs[0]) as image:
         assert image.mode == "L" and image.size == (67, 1 if kind == "1x67" else 2)
-    counts = {name: len(list((out / name).glob("*.png"))) for name in records.FOLDERS}
-    assert counts == {name: report[name]["images"] for name in records.FOLDERS}
+    counts = {name: len(list((out / name).glob("*.png"))) for name in vocabulary.FOLDERS}
+    assert counts == {name: report[name]["images"] for name in vocabulary.FOLDERS}
 
 
 def test_export_images_matches_scan_to_image(unsupervised, tmp_path, capsys):
@@ -141,13 +142,13 @@ def test_export_images_fill_tops_folders_up_and_reports_it(unsupervised, tmp_pat
     out = tmp_path / "filled"
     assert main(["export-images", str(unsupervised), "--out", str(out), "--fill", "40"]) == 0
     report = json.loads(capsys.readouterr().out)
-    for name in records.FOLDERS:
+    for name in vocabulary.FOLDERS:
         have = len(list((out / name).glob("*.png")))
         assert have == max(40, report[name]["images"] - report[name]["augmented"]) or have == 0
         assert report[name]["augmented"] == len(list((out / name).glob("aug-*.png")))
     assert report["augmented"] > 0
     assert json.loads((out / "export.json").read_text())["folders"] == {
-        k: report[k] for k in records.FOLDERS
+        k: report[k] for k in vocabulary.FOLDERS
     }
 
 
@@ -165,7 +166,7 @@ def test_export_has_the_layout_imagefolder_reads(unsupervised, tmp_path, capsys)
     out = tmp_path / "tv"
     assert main(["export-images", str(unsupervised), "--out", str(out), "--fill", "5"]) == 0
     classes = sorted(d.name for d in out.iterdir() if d.is_dir())
-    assert classes == sorted(records.FOLDERS)
+    assert classes == sorted(vocabulary.FOLDERS)
     for name in classes:
         files = list((out / name).iterdir())
         assert len(files) >= 5 and all(f.suffix == ".png" for f in files)

@@ -8,14 +8,8 @@ import pytest
 from synthetic_records import make_records, write_records
 
 from selfnav.data.images import AUGMENT_BELOW
-from selfnav.data.training_sets import (
-    DECISIONS,
-    FOLDERS,
-    SECTORS,
-    build_training_set,
-    folder_quotas,
-    open_records,
-)
+from selfnav.data.training_sets import build_training_set, folder_quotas, open_records
+from selfnav.vocabulary import DECISIONS, FOLDERS, SECTORS
 
 
 @pytest.fixture(scope="module")

@@ -9,6 +9,7 @@ import pyarrow as pa
 import pyarrow.dataset as ds
 import pytest
 
+from selfnav import vocabulary
 from selfnav.data import records
 
 
@@ -196,4 +197,4 @@ def test_manifest_round_trip_and_mismatches(tmp_path):
 def test_folder_names_follow_sector_and_decision():
     table = records.make_table(_columns())
     assert records.folder_names(table).tolist() == ["N_LEFT", "E_LEFT", "S_LEFT", "W_LEFT"]
-    assert len(records.FOLDERS) == 12 and records.FOLDERS[0] == "N_STRAIGHT"
+    assert len(vocabulary.FOLDERS) == 12 and vocabulary.FOLDERS[0] == "N_STRAIGHT"

@@ -9,7 +9,7 @@ import warnings
 from selfnav.sim import lidar as _moved
 
 warnings.warn(
-    "selfnav.lidar moved to selfnav.sim.lidar; import it from there, or the names from selfnav",
+    f"{__name__} moved to selfnav.sim.lidar; import it from there, or the names from selfnav",
     DeprecationWarning,
     stacklevel=2,
 )

@@ -9,7 +9,7 @@ import warnings
 from selfnav.sim import simulator as _moved
 
 warnings.warn(
-    "selfnav.simulator moved to selfnav.sim.simulator; import it from there, or the names from selfnav",
+    f"{__name__} moved to selfnav.sim.simulator; import it from there, or the names from selfnav",
     DeprecationWarning,
     stacklevel=2,
 )

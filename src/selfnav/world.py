@@ -9,7 +9,7 @@ import warnings
 from selfnav.sim import world as _moved
 
 warnings.warn(
-    "selfnav.world moved to selfnav.sim.world; import it from there, or the names from selfnav",
+    f"{__name__} moved to selfnav.sim.world; import it from there, or the names from selfnav",
     DeprecationWarning,
     stacklevel=2,
 )

@@ -47,6 +47,7 @@ def _save(folder: Path, name: str, image: np.ndarray) -> None:
 def run(args: argparse.Namespace) -> int:
     import pyarrow.compute as pc
 
+    from selfnav import vocabulary
     from selfnav.data import records
     from selfnav.data.images import augment, image_width, scan_to_image
 
@@ -57,10 +58,10 @@ def run(args: argparse.Namespace) -> int:
     shards = records.list_shards(args.data)
     if not shards:
         raise ValueError(f"{args.data}: no record shards")
-    folders = {name: out / name for name in records.FOLDERS}
+    folders = {name: out / name for name in vocabulary.FOLDERS}
     for folder in folders.values():
         folder.mkdir(parents=True, exist_ok=True)
-    counts = dict.fromkeys(records.FOLDERS, 0)
+    counts = dict.fromkeys(vocabulary.FOLDERS, 0)
     columns = ["ranges", "bearing_deg", "goal_bearing_deg", "sector", "decision", "label"]
     for path in shards:
         table = records.read_shard(path, columns)

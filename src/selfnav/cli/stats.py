@@ -33,10 +33,11 @@ def summarise(data: Path) -> tuple[dict[str, Any], np.ndarray]:
     """The summary of a records directory, and the good records' heading offsets (deg)."""
     import pyarrow.compute as pc
 
+    from selfnav import vocabulary
     from selfnav.data import records
     from selfnav.frames import heading_offset_deg
 
-    folders = dict.fromkeys(records.FOLDERS, 0)
+    folders = dict.fromkeys(vocabulary.FOLDERS, 0)
     good = bad = 0
     sources: dict[str, int] = {}
     totals: dict[str, int] = {}

@@ -25,9 +25,8 @@ import math
 import os
 import time
 from collections.abc import Callable
-from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_EXCEPTION, wait
 from dataclasses import dataclass, field
-from multiprocessing import get_all_start_methods, get_context
 from pathlib import Path
 from typing import Any
 
@@ -35,11 +34,13 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
+from selfnav import atomic, vocabulary
 from selfnav.collection.expert_data import ExpertWalker
 from selfnav.collection.unsupervised import PaperRules, RawRecords, UnsupervisedWalker
 from selfnav.controllers.expert import ExpertConfig
 from selfnav.data import records
 from selfnav.frames import yaw_to_bearing_deg
+from selfnav.pools import process_pool
 from selfnav.sim.compiled import Arena
 from selfnav.sim.kinematics import RobotConfig
 from selfnav.sim.lidar import Lidar
@@ -139,7 +140,7 @@ def records_table(
     chunk: int,
     lidar: Lidar | None = None,
 ) -> pa.Table:
-    """Scan each record's pose (exactly, no noise) and build its :mod:`selfnav.data.records` table."""
+    """Scan each record's pose (exactly, no noise) and build its records table."""
     lidar = lidar or Lidar(world.obstacles)
     n = len(raw)
     ranges = np.empty((n, lidar.config.beams), dtype=np.float32)
@@ -168,7 +169,7 @@ def folder_counts(table: pa.Table) -> dict[str, int]:
     good = table.filter(pc.equal(table.column("label"), "good"))
     names, counts = np.unique(records.folder_names(good).astype(str), return_counts=True)
     found = dict(zip(names.tolist(), counts.tolist(), strict=True))
-    return {f: int(found.get(f, 0)) for f in records.FOLDERS}
+    return {f: int(found.get(f, 0)) for f in vocabulary.FOLDERS}
 
 
 def collect_chunk(
@@ -255,7 +256,7 @@ class CollectSummary:
     good: int = 0
     records: int = 0
     counts: dict[str, int] = field(default_factory=dict)
-    folders: dict[str, int] = field(default_factory=lambda: dict.fromkeys(records.FOLDERS, 0))
+    folders: dict[str, int] = field(default_factory=lambda: dict.fromkeys(vocabulary.FOLDERS, 0))
     seconds: float = 0.0
     new_good: int = 0
     new_decisions: int = 0
@@ -314,7 +315,7 @@ def _prepare(
             + "; ".join(mismatches)
             + ")"
         )
-    records.remove_partial_files(out)
+    atomic.remove_partial_files(out)
     targets = config.chunk_targets()
     done: dict[int, dict[str, Any]] = {}
     for path in shards:
@@ -401,20 +402,8 @@ def collect(
     return summary
 
 
-def _context():
-    # A fork server starts single-threaded with selfnav (and its compiled kernels)
-    # already imported, so workers fork from it ready to run in milliseconds, never
-    # from a parent that may hold threads (tqdm's monitor, Arrow's pools).
-    if "forkserver" in get_all_start_methods():
-        context = get_context("forkserver")
-        context.set_forkserver_preload(["selfnav.collection.job"])
-        return context
-    return get_context("spawn")
-
-
 def _run_local(out, world, config, robot, todo, workers, finished) -> None:
-    context = _context()
-    with ProcessPoolExecutor(workers, mp_context=context) as pool:
+    with process_pool(workers, preload=["selfnav.collection.job"]) as pool:
         pending = {pool.submit(write_chunk, out, world, config, i, robot) for i in todo}
         try:
             while pending:
@@ -493,8 +482,8 @@ class _Progress:
         s = self.summary
         dt = max(time.perf_counter() - self.started, 1e-9)
         folders = " ".join(
-            f"{sector}:" + "/".join(str(s.folders[f"{sector}_{d}"]) for d in records.DECISIONS)
-            for sector in records.SECTORS
+            f"{sector}:" + "/".join(str(s.folders[f"{sector}_{d}"]) for d in vocabulary.DECISIONS)
+            for sector in vocabulary.SECTORS
         )
         self.bar.set_postfix_str(
             f"{s.new_decisions / dt:,.0f} dec/s, {s.new_good / dt:,.0f} good/s | S/L/R {folders}"

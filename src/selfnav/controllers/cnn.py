@@ -25,9 +25,11 @@ from selfnav.decision import Decision
 from selfnav.frames import SECTOR_HALF_WIDTH_DEG, heading_offset_deg, wrap_deg
 from selfnav.model.spec import ModelError
 from selfnav.model.store import Model, load_model
+from selfnav.readings import MAX_INVALID_FRACTION, check_bearings, check_scan, usable_ranges
 from selfnav.sim.lidar import LidarConfig
 
-_DECISIONS = (Decision.STRAIGHT, Decision.LEFT, Decision.RIGHT)
+#: Decisions in the network's output order.
+_DECISIONS = tuple(Decision)
 
 
 def _default_coefficients() -> dict[str, tuple[tuple[float, float], ...]]:
@@ -102,7 +104,7 @@ class CNNController:
         output_bias: float | None = None,
         bias_table: OutputBiasTable | None = None,
         backend: str = "numpy",
-        max_invalid_fraction: float = 0.5,
+        max_invalid_fraction: float = MAX_INVALID_FRACTION,
     ) -> None:
         if not isinstance(model, Model) and str(model).endswith(".onnx"):
             from selfnav.model.onnx import OnnxNet
@@ -158,33 +160,14 @@ class CNNController:
         The same pixels as :func:`selfnav.data.images.scan_to_image`, computed with a
         few precomputed tables: this runs at every decision on the robot.
         """
-        r = np.asarray(ranges, dtype=np.float64)
-        beams = self.lidar.beams
-        if r.shape != (beams,):
-            raise ValueError(
-                f"ranges must be one scan of {beams} beams (this model's lidar), "
-                f"got shape {r.shape}"
-            )
-        if not (math.isfinite(bearing_deg) and math.isfinite(goal_bearing_deg)):
-            raise ValueError("bearing_deg and goal_bearing_deg must be finite")
-        nan = np.isnan(r)
-        invalid = int(np.count_nonzero(nan))
-        if invalid > self.max_invalid_fraction * beams:
-            raise ValueError(
-                f"{invalid} of {beams} beams are NaN (invalid, REP 117): the lidar looks "
-                "faulty; refusing to read that as open space"
-            )
-        if np.count_nonzero(r < 0) > np.count_nonzero(r == -np.inf):
-            raise ValueError("ranges must not be negative (REP 117: too close is -inf)")
-        spec = self.spec
-        if spec.downsampling == "stride" and not invalid:
-            d = r[::DOWNSAMPLE_FACTOR]
-        else:
-            d = downsample(r, spec.downsampling)
-        # lidar_row's rule: +inf and NaN -> max range (255), -inf -> 0 (clip), round half up.
+        check_bearings(bearing_deg, goal_bearing_deg)
+        r = check_scan(ranges, self.lidar.beams, self.max_invalid_fraction)
+        if r.ndim != 1:
+            raise ValueError(f"ranges: expected one scan, got shape {r.shape}")
+        d = downsample(r, self.spec.downsampling)
         top = self.lidar.max_range_m
-        d = np.fmin(d, top)  # fmin: NaN -> top, +inf -> top
-        lidar = np.floor(255.0 * np.maximum(d, 0.0) / top + 0.5).astype(np.uint8)
+        lidar = np.floor(255.0 * usable_ranges(d, top) / top + 0.5).astype(np.uint8)
+        spec = self.spec
         if spec.rows == 1:
             return lidar[None, :]
         off = np.abs(wrap_deg((bearing_deg - self._column_deg) - goal_bearing_deg))

@@ -20,9 +20,9 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from selfnav.controllers.scan import checked_ranges
 from selfnav.decision import Decision
 from selfnav.frames import heading_offset_deg
+from selfnav.readings import read_scan
 from selfnav.sim.lidar import LidarConfig
 
 
@@ -71,7 +71,7 @@ class PotentialFieldController:
     def decide(
         self, ranges: NDArray[np.float64], bearing_deg: float, goal_bearing_deg: float = 0.0
     ) -> Decision:
-        r = checked_ranges(ranges, self.lidar, bearing_deg, goal_bearing_deg)
+        r = read_scan(ranges, self.lidar.beams, bearing_deg, goal_bearing_deg)
         goal_deg = float(heading_offset_deg(bearing_deg, goal_bearing_deg))
         fx, fy = self.force(r, goal_deg)
         angle = math.degrees(math.atan2(fy, fx))

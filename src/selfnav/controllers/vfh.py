@@ -18,9 +18,9 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from selfnav.controllers.scan import checked_ranges
 from selfnav.decision import Decision
 from selfnav.frames import heading_offset_deg
+from selfnav.readings import read_scan
 from selfnav.sim.kinematics import RobotConfig
 from selfnav.sim.lidar import LidarConfig
 
@@ -70,7 +70,7 @@ class VFHController:
     def decide(
         self, ranges: NDArray[np.float64], bearing_deg: float, goal_bearing_deg: float = 0.0
     ) -> Decision:
-        r = checked_ranges(ranges, self.lidar, bearing_deg, goal_bearing_deg)
+        r = read_scan(ranges, self.lidar.beams, bearing_deg, goal_bearing_deg)
         h = self.histogram(r)
         free = h <= self.threshold
         # The goal seen from the robot, CCW from forward: a positive offset means it is left.

@@ -13,12 +13,14 @@ Column ``k`` is beam ``10 k`` of the scan (LaserScan order, robot's right first)
 
 from __future__ import annotations
 
+import math
 from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from selfnav.frames import wrap_deg
+from selfnav.readings import check_scan, usable_ranges
 from selfnav.sim.lidar import LidarConfig
 
 Downsample = Literal["stride", "min"]
@@ -61,10 +63,8 @@ def _round_half_up(values: NDArray[np.float64]) -> NDArray[np.uint8]:
 
 def lidar_row(ranges: ArrayLike, max_range_m: float = 5.6) -> NDArray[np.uint8]:
     """Pixels of the lidar row from (already downsampled) ranges; any leading shape."""
-    r = np.asarray(ranges, dtype=np.float64)
-    r = np.where(np.isnan(r) | (r == np.inf), max_range_m, r)
-    r = np.where(r == -np.inf, 0.0, r)
-    return _round_half_up(255.0 * np.clip(r, 0.0, max_range_m) / max_range_m)
+    r = usable_ranges(np.asarray(ranges, dtype=np.float64), max_range_m)
+    return _round_half_up(255.0 * r / max_range_m)
 
 
 def compass_row(
@@ -90,9 +90,7 @@ def scan_to_image(
     Batches work too: ranges (n, beams) and bearings (n,) give (n, rows, 67).
     """
     lidar = lidar or LidarConfig()
-    r = np.asarray(ranges, dtype=np.float64)
-    if r.shape[-1] != lidar.beams:
-        raise ValueError(f"ranges must have {lidar.beams} beams, got shape {r.shape}")
+    r = check_scan(ranges, lidar.beams, max_invalid_fraction=1.0)
     if rows not in (1, 2):
         raise ValueError(f"rows must be 1 (1x67) or 2 (2x67), got {rows!r}")
     bottom = lidar_row(downsample(r, downsampling), lidar.max_range_m)
@@ -105,6 +103,8 @@ def scan_to_image(
         )
     if not np.all(np.isfinite(bearing)):
         raise ValueError("bearing_deg must be finite")
+    if not math.isfinite(goal_bearing_deg):
+        raise ValueError(f"goal_bearing_deg must be finite, got {goal_bearing_deg!r}")
     angles = lidar.angles()[::DOWNSAMPLE_FACTOR]
     top = compass_row(bearing, goal_bearing_deg, angles)
     top = np.broadcast_to(top, bottom.shape)

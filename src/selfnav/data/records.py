@@ -49,18 +49,16 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
+from selfnav import atomic
 from selfnav.frames import sector_names
+from selfnav.vocabulary import DECISIONS, SECTORS
 
 #: Format version of the records, stored in every row and in each shard's schema metadata.
 FORMAT = "selfnav-records/1"
 #: Beams per scan (the Hokuyo URG-04LX as the paper simulated it).
 BEAMS = 667
-SECTORS = ("N", "E", "S", "W")
-DECISIONS = ("STRAIGHT", "LEFT", "RIGHT")
 LABELS = ("good", "bad")
 SOURCES = ("unsupervised", "expert", "human", "policy")
-#: The twelve folders of SPEC section 6, in a fixed order: ``<sector>_<decision>``.
-FOLDERS = tuple(f"{s}_{d}" for s in SECTORS for d in DECISIONS)
 
 #: Schema metadata keys.
 FORMAT_KEY = b"selfnav.format"
@@ -258,35 +256,18 @@ def write_shard(
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     final = directory / f"{name}{SHARD_SUFFIX}"
-    tmp = directory / f".{name}{SHARD_SUFFIX}.tmp-{os.getpid()}"
-    try:
-        with open(tmp, "wb") as handle:
-            pq.write_table(
-                table,
-                handle,
-                compression=compression,
-                compression_level=1 if compression == "zstd" else None,
-                # Floats gain nothing from dictionaries; split bytes compress scans ~25 % better.
-                use_dictionary=_STRING_COLUMNS,
-                use_byte_stream_split=["ranges.list.element"],
-                write_statistics=_SCALAR_COLUMNS,
-            )
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, final)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    with atomic.atomic_path(final) as tmp, open(tmp, "wb") as handle:
+        pq.write_table(
+            table,
+            handle,
+            compression=compression,
+            compression_level=1 if compression == "zstd" else None,
+            # Floats gain nothing from dictionaries; split bytes compress scans ~25 % better.
+            use_dictionary=_STRING_COLUMNS,
+            use_byte_stream_split=["ranges.list.element"],
+            write_statistics=_SCALAR_COLUMNS,
+        )
     return final
-
-
-def remove_partial_files(directory: str | os.PathLike) -> int:
-    """Delete temporary files a killed writer left behind; returns how many."""
-    count = 0
-    for path in Path(directory).glob(f".*{SHARD_SUFFIX}.tmp-*"):
-        path.unlink(missing_ok=True)
-        count += 1
-    return count
 
 
 # -- reading -------------------------------------------------------------------
@@ -423,13 +404,7 @@ class Manifest:
 
 def write_manifest(directory: str | os.PathLike, manifest: Manifest) -> Path:
     """Write ``_manifest.json`` atomically."""
-    directory = Path(directory)
-    directory.mkdir(parents=True, exist_ok=True)
-    path = directory / MANIFEST_NAME
-    tmp = directory / f".{MANIFEST_NAME}.tmp-{os.getpid()}"
-    tmp.write_text(manifest.to_json())
-    os.replace(tmp, path)
-    return path
+    return atomic.write_text(Path(directory) / MANIFEST_NAME, manifest.to_json())
 
 
 def read_manifest(directory: str | os.PathLike) -> Manifest | None:

@@ -32,19 +32,13 @@ from numpy.typing import NDArray
 
 from selfnav.data.images import augment, scan_to_image
 from selfnav.decision import Decision
+from selfnav.vocabulary import DECISIONS, FOLDERS, SECTORS, folder_name
 
-SECTORS = ("N", "E", "S", "W")
-DECISIONS = ("STRAIGHT", "LEFT", "RIGHT")
 #: Sectors in which each decision heads (back) towards the goal.
 GOAL_SECTORS = {"STRAIGHT": ("N",), "LEFT": ("E", "S"), "RIGHT": ("W", "S")}
 #: The paper's size of a training set: images per decision.
 PER_DECISION = 20_000
 Kind = Literal["supervised", "biased", "collision-avoidance"]
-
-
-def folder_name(sector: str, decision: str) -> str:
-    """``N_STRAIGHT`` and so on: the paper's twelve folders."""
-    return f"{sector}_{decision}"
 
 
 def _split_evenly(total: int, parts: int) -> list[int]:
@@ -131,9 +125,6 @@ class TrainingSet:
             f"{total['augmented']:>10}"
         )
         return "\n".join(lines)
-
-
-FOLDERS = tuple(folder_name(s, d) for s in SECTORS for d in DECISIONS)
 
 
 @dataclass(frozen=True)

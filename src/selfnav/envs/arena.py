@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 from selfnav.data.images import image_width, scan_to_image
 from selfnav.decision import Decision
 from selfnav.frames import Pose, goal_direction
+from selfnav.readings import usable_ranges
 from selfnav.sim.lidar import LidarConfig
 from selfnav.sim.simulator import Simulator
 from selfnav.sim.world import World
@@ -138,8 +139,7 @@ class ArenaEnv(gym.Env):
         self._bearing = self.sim.bearing_deg
         if self.observation_kind == "ranges":
             cfg = self.sim.lidar.config
-            r = np.where(np.isnan(self._ranges), np.inf, self._ranges)
-            r = np.clip(r, 0.0, cfg.max_range_m).astype(np.float32)
+            r = usable_ranges(self._ranges, cfg.max_range_m).astype(np.float32)
             return {"ranges": r, "bearing_deg": np.array([self._bearing % 360.0], np.float32)}
         rows = 2 if self.observation_kind == "image2" else 1
         return scan_to_image(

@@ -13,17 +13,17 @@ from __future__ import annotations
 
 import json
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from selfnav import atomic
 from selfnav.controllers.registry import NEEDS_SIM, SEEDED, load_controller
 from selfnav.evaluation.metrics import HEADLINE, RunMetrics, run_metrics, summarise
 from selfnav.evaluation.rollout import Trajectory, drive
+from selfnav.pools import process_pool
 from selfnav.sim.simulator import Simulator
 from selfnav.sim.world import World
 
@@ -193,7 +193,7 @@ def evaluate(
     ]
     started = time.perf_counter()
     if workers > 1 and len(jobs) > 1:
-        with ProcessPoolExecutor(min(workers, len(jobs)), mp_context=get_context("spawn")) as pool:
+        with process_pool(min(workers, len(jobs)), preload=["selfnav.evaluation.protocol"]) as pool:
             results = list(pool.map(_run_job, jobs))
     else:
         results = []
@@ -236,7 +236,7 @@ def save_evaluation(evaluation: Evaluation, out: str | Path) -> dict[str, Path]:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     metrics = out / "metrics.json"
-    metrics.write_text(json.dumps(evaluation.report(), indent=1) + "\n")
+    atomic.write_json(metrics, evaluation.report())
     arrays: dict[str, np.ndarray] = {}
     for r in evaluation.runs:
         t = r.trajectory
@@ -244,6 +244,7 @@ def save_evaluation(evaluation: Evaluation, out: str | Path) -> dict[str, Path]:
             arrays[f"seed{r.seed}_{name}"] = getattr(t, name)
         arrays[f"seed{r.seed}_path_length_m"] = t.path_length_m
     npz = out / "trajectories.npz"
-    np.savez_compressed(npz, **arrays)  # type: ignore[arg-type]
+    with atomic.atomic_path(npz) as tmp, tmp.open("wb") as handle:
+        np.savez_compressed(handle, **arrays)  # type: ignore[arg-type]
     png = plot_trajectories(evaluation, out / "trajectories.png")
     return {"metrics": metrics, "trajectories": npz, "plot": png}

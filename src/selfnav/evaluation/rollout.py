@@ -13,6 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 from tqdm.auto import tqdm
 
+from selfnav import atomic
 from selfnav.controllers.base import Controller
 from selfnav.sim.simulator import Simulator
 
@@ -54,13 +55,12 @@ class Trajectory:
     def save(self, path: str | Path) -> Path:
         """Write the run as a compressed ``.npz`` (plain arrays; loading runs no code)."""
         path = Path(path)
-        tmp = path.with_name(path.name + ".tmp.npz")
-        np.savez_compressed(
-            tmp,
-            format=np.array(RUN_FORMAT),
-            **{f.name: np.asarray(getattr(self, f.name)) for f in fields(self)},  # type: ignore[arg-type]
-        )
-        tmp.replace(path)
+        with atomic.atomic_path(path) as tmp, open(tmp, "wb") as handle:
+            np.savez_compressed(
+                handle,
+                format=np.array(RUN_FORMAT),
+                **{f.name: np.asarray(getattr(self, f.name)) for f in fields(self)},  # type: ignore[arg-type]
+            )
         return path
 
     @classmethod

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from selfnav import atomic
 from selfnav.model.spec import BN_EPS, CLASSES, MODEL_FORMAT, ModelError, ModelSpec
 from selfnav.model.store import Model
 
@@ -106,9 +107,7 @@ def export_onnx(model: Model, out: str | Path) -> Path:
     onnx.checker.check_model(proto)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.name + ".tmp")
-    tmp.write_bytes(proto.SerializeToString())
-    tmp.replace(out)
+    atomic.write_bytes(out, proto.SerializeToString())
     return out
 
 

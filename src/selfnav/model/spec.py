@@ -22,11 +22,13 @@ import re
 from dataclasses import dataclass
 from typing import Literal
 
+from selfnav.vocabulary import DECISIONS
+
 #: Format written by this version; a newer one is refused with a clear error.
 MODEL_FORMAT = "selfnav-model/1"
 MODEL_FORMAT_VERSION = 1
 #: Class order of the network's outputs (the paper's decisions 1, 2, 3).
-CLASSES = ("STRAIGHT", "LEFT", "RIGHT")
+CLASSES = DECISIONS
 CHANNELS = (8, 16, 32)
 BN_EPS = 1e-5
 

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from selfnav import atomic
 from selfnav.model.numpy_net import NumpyCNN
 from selfnav.model.spec import (
     CLASSES,
@@ -87,7 +88,8 @@ def save_model(
     arrays = {k: np.ascontiguousarray(v, dtype=np.float32) for k, v in tensors.items()}
     _check_tensors(spec, arrays, "tensors to save")
     weights = directory / WEIGHTS_FILE
-    save_file(arrays, str(weights), metadata={"format": MODEL_FORMAT})
+    with atomic.atomic_path(weights) as tmp:
+        save_file(arrays, str(tmp), metadata={"format": MODEL_FORMAT})
     meta = dict(metadata or {})
     meta.update(
         {
@@ -102,7 +104,7 @@ def save_model(
     )
     meta.setdefault("versions", versions())
     meta.setdefault("created_utc", datetime.now(timezone.utc).isoformat(timespec="seconds"))
-    (directory / META_FILE).write_text(json.dumps(meta, indent=1) + "\n")
+    atomic.write_json(directory / META_FILE, meta)
     return directory
 
 

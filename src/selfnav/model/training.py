@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from selfnav import atomic
 from selfnav.data.training_sets import TrainingSet
 from selfnav.model.spec import ModelSpec
 
@@ -228,7 +229,7 @@ CURVE_FIELDS = ("iteration", "epoch", "train_loss", "train_accuracy", "val_loss"
 def write_curves_csv(curves: list[dict], path: str | Path) -> Path:
     """Per-iteration training loss/accuracy and per-epoch validation, one row per iteration."""
     path = Path(path)
-    with path.open("w", newline="") as f:
+    with atomic.atomic_path(path) as tmp, tmp.open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=CURVE_FIELDS)
         w.writeheader()
         for row in curves:

@@ -7,7 +7,6 @@ cache at the end of every run, so it always matches the cache.
 
 from __future__ import annotations
 
-import json
 import os
 import time
 from collections.abc import Callable
@@ -15,6 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from selfnav import atomic
 from selfnav.reproduce.figures import write_figures
 from selfnav.reproduce.plan import Plan, plan
 from selfnav.reproduce.profiles import ReproduceProfile
@@ -96,5 +96,5 @@ def reproduce(
         "backend": backend,
     }
     files["timings"] = out / "timings.json"
-    files["timings"].write_text(json.dumps(timings, indent=1) + "\n")
+    atomic.write_json(files["timings"], timings)
     return Outcome(the_plan, stats, results, files, time.perf_counter() - started)

@@ -13,9 +13,10 @@ import html
 from pathlib import Path
 from typing import Any
 
-from selfnav.data.records import FOLDERS
+from selfnav import atomic
 from selfnav.reproduce.figures import FIGURES
 from selfnav.reproduce.paper import paper_row
+from selfnav.vocabulary import FOLDERS
 
 TABLE_FILES = {"A3": "tableA3_training_bias.csv", "A4": "tableA4_output_bias.csv"}
 CSV_FIELDS = (
@@ -65,7 +66,7 @@ def table_rows(results: dict[str, Any], experiment: str) -> list[dict[str, Any]]
 
 
 def write_csv(results: dict[str, Any], experiment: str, path: Path) -> Path:
-    with path.open("w", newline="") as f:
+    with atomic.atomic_path(path) as tmp, tmp.open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=CSV_FIELDS)
         w.writeheader()
         for r in table_rows(results, experiment):
@@ -258,9 +259,9 @@ def write_report(results: dict[str, Any], run_info: dict[str, Any], out: Path) -
     """report.md, report.html and the two table CSVs into ``out`` (figures already there)."""
     content = blocks(results, run_info)
     md = out / "report.md"
-    md.write_text(to_markdown(content))
+    atomic.write_text(md, to_markdown(content))
     page = out / "report.html"
-    page.write_text(to_html(content, out))
+    atomic.write_text(page, to_html(content, out))
     return {
         "markdown": md,
         "html": page,

@@ -12,6 +12,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+from selfnav import atomic
 from selfnav.evaluation.metrics import HEADLINE, RunMetrics, summarise
 from selfnav.reproduce.paper import FINDINGS, PAPER_ROWS
 from selfnav.reproduce.plan import Plan, Row
@@ -240,6 +241,4 @@ def collect_results(plan: Plan, cache: StepCache) -> dict[str, Any]:
 
 
 def write_json(results: dict[str, Any], path: str | Path) -> Path:
-    path = Path(path)
-    path.write_text(json.dumps(results, indent=1) + "\n")
-    return path
+    return atomic.write_json(path, results)

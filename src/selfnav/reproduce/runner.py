@@ -26,12 +26,14 @@ import os
 import shutil
 import time
 from collections.abc import Callable, Iterable, Mapping
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, Future, wait
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
-from multiprocessing import get_all_start_methods, get_context
 from pathlib import Path
 from typing import Any
+
+from selfnav import atomic
+from selfnav.pools import process_pool
 
 #: Bump to invalidate every cached step (a change in what a step writes).
 CACHE_VERSION = 1
@@ -125,24 +127,9 @@ def execute(
         "seconds": round(seconds, 3),
         "finished": datetime.now(timezone.utc).isoformat(timespec="seconds"),
     }
-    (tmp / STEP_FILE).write_text(json.dumps(info, indent=1, sort_keys=True) + "\n")
-    if final.exists():  # a stale half-published copy cannot exist: rename is atomic
-        shutil.rmtree(final)
-    os.replace(tmp, final)
+    atomic.write_text(tmp / STEP_FILE, json.dumps(info, indent=1, sort_keys=True) + "\n")
+    atomic.publish_directory(tmp, final)
     return info
-
-
-def _worker_init() -> None:  # pragma: no cover - runs in worker processes
-    for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ.setdefault(name, "1")
-
-
-def _pool_context():
-    if "forkserver" in get_all_start_methods():
-        ctx = get_context("forkserver")
-        ctx.set_forkserver_preload(["selfnav.reproduce.step_kinds"])
-        return ctx
-    return get_context("spawn")
 
 
 @dataclass
@@ -276,10 +263,9 @@ class Runner:
         self._record("ran", step, float(info["seconds"]))
 
     def _run_pool(self, steps: list[Step], stats: RunStats) -> None:
-        _worker_init()  # children inherit the environment
         waiting = list(steps)
         running: dict[Future, Step] = {}
-        with ProcessPoolExecutor(self.workers, mp_context=_pool_context()) as pool:
+        with process_pool(self.workers, preload=["selfnav.reproduce.step_kinds"]) as pool:
             try:
                 while waiting or running:
                     ready = [s for s in waiting if all(self.cache.is_done(d) for d in s.deps)]

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from selfnav import atomic
 from selfnav.reproduce.runner import Task
 from selfnav.sim.world import World
 
@@ -66,7 +67,7 @@ def _fill_empty_folders(index, quotas: dict[str, int]) -> tuple[dict[str, int], 
     expert seldom drives straight while facing away from the goal). The images
     per decision stay as asked; the move is reported.
     """
-    from selfnav.data.training_sets import DECISIONS, SECTORS, folder_name
+    from selfnav.vocabulary import DECISIONS, SECTORS, folder_name
 
     present = set(np.char.add(np.char.add(index.sector.astype(str), "_"), index.decision))
     quotas = dict(quotas)
@@ -153,7 +154,7 @@ def evaluate_task(config: dict[str, Any], inputs: list[Path], out: Path, context
         float(config.get("goal_bearing_deg", 0.0)),
     )
     run = {"world_id": world.world_id, "seed": result.seed, **result.metrics.to_dict()}
-    (out / RUN_FILE).write_text(json.dumps(run, indent=1, sort_keys=True) + "\n")
+    atomic.write_json(out / RUN_FILE, run, sort_keys=True)
     # The scans would make each run tens of MB; the path is what the figures need.
     slim = dataclasses.replace(result.trajectory, scans=np.empty((0, 0), np.float32))
     slim.save(out / TRAJECTORY_FILE)

@@ -21,6 +21,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+from selfnav.sim.geometry import point_polygon_distance, point_segment_distance
 from selfnav.sim.kinematics import advance_xyyaw
 
 _TOL = 1e-12
@@ -34,38 +35,13 @@ CIRCLE, RECTANGLE = 0, 1
 
 
 @njit(cache=True)
-def _point_segment_distance(px, py, ax, ay, bx, by):  # pragma: no cover - compiled
-    ex, ey = bx - ax, by - ay
-    length2 = ex * ex + ey * ey
-    t = 0.0
-    if length2 > 0.0:
-        t = ((px - ax) * ex + (py - ay) * ey) / length2
-        t = min(1.0, max(0.0, t))
-    return math.hypot(ax + t * ex - px, ay + t * ey - py)
-
-
-@njit(cache=True)
-def _point_polygon_distance(px, py, poly):  # pragma: no cover - compiled
-    """Distance from a point to a CCW convex polygon; 0 inside it."""
-    inside = True
-    best = _INF
-    for e in range(poly.shape[0]):
-        ax, ay = poly[e, 0], poly[e, 1]
-        bx, by = poly[(e + 1) % poly.shape[0], 0], poly[(e + 1) % poly.shape[0], 1]
-        if (bx - ax) * (py - ay) - (by - ay) * (px - ax) < 0.0:
-            inside = False
-        best = min(best, _point_segment_distance(px, py, ax, ay, bx, by))
-    return 0.0 if inside else best
-
-
-@njit(cache=True)
 def clearance(px, py, polygons, centres, radii):  # pragma: no cover - compiled
     """Distance from a point to the nearest obstacle (0 when inside one)."""
     best = _INF
     for k in range(polygons.shape[0]):
         if math.hypot(centres[k, 0] - px, centres[k, 1] - py) - radii[k] >= best:
             continue
-        best = min(best, _point_polygon_distance(px, py, polygons[k]))
+        best = min(best, point_polygon_distance(px, py, polygons[k]))
     return best
 
 
@@ -232,7 +208,7 @@ def _vertex_edge_gap(a, b):  # pragma: no cover - compiled
         for e in range(4):
             best = min(
                 best,
-                _point_segment_distance(
+                point_segment_distance(
                     a[v, 0], a[v, 1], b[e, 0], b[e, 1], b[(e + 1) % 4, 0], b[(e + 1) % 4, 1]
                 ),
             )

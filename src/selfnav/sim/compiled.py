@@ -37,7 +37,8 @@ class Arena:
     """A world, robot and goal as arrays for the compiled collectors.
 
     Attributes:
-        polygons, centres, radii: the world's obstacles (see :class:`selfnav.sim.obstacles.Obstacles`).
+        polygons, centres, radii: the world's obstacles
+            (see :class:`selfnav.sim.obstacles.Obstacles`).
         moves: (4, 2) ``[linear_m, angular_rad]`` by decision number (row 0 unused).
         bumper: ``[kind, radius_m, half_length_m, half_width_m]``.
         zones: (k, 3) start zones ``[x, y, r]`` in metres.

@@ -19,7 +19,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from selfnav.sim.collision import _point_segment_distance
+from selfnav.sim.geometry import point_segment_distance
 from selfnav.sim.obstacles import Obstacles
 
 _TWO_PI = 2.0 * math.pi
@@ -112,7 +112,7 @@ def cast_scan(
             ex, ey = bx - ax, by - ay
             if ex * ay - ey * ax <= 0.0:  # back face, or seen edge-on
                 continue
-            if _point_segment_distance(0.0, 0.0, ax, ay, bx, by) > max_range:
+            if point_segment_distance(0.0, 0.0, ax, ay, bx, by) > max_range:
                 continue
             lo = math.atan2(ay, ax)
             span = math.atan2(by, bx) - lo

@@ -2,14 +2,13 @@
 
 Worlds round-trip through the ``selfnav-world/1`` JSON format; loading validates
 every field and names the one at fault. The paper's arena comes from
-:func:`selfnav.sim.worldgen.generate_arena` (``World.generate``).
+:func:`selfnav.sim.worldgen.arena_layout` (``World.generate``).
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
-import math
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -18,68 +17,16 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from selfnav import atomic
 from selfnav.frames import Pose
-from selfnav.sim.collision import _point_polygon_distance, as_points, clearance_many
+from selfnav.sim.collision import as_points, clearance_many
+from selfnav.sim.geometry import point_polygon_distance
 from selfnav.sim.obstacles import Obstacles, box_polygons
+from selfnav.sim.shapes import Box, StartZone, WorldError, number, record
+from selfnav.sim.worldgen import ArenaConfig, arena_layout
 
 FORMAT = "selfnav-world/1"
 _TOL = 1e-9
-
-
-class WorldError(ValueError):
-    """A world description that is malformed or physically impossible."""
-
-
-@dataclass(frozen=True)
-class Box:
-    """A box obstacle: centre (m), size along its own x and y (m), yaw (rad)."""
-
-    x: float
-    y: float
-    w: float
-    h: float
-    yaw: float = 0.0
-
-    def as_row(self) -> list[float]:
-        """``[x, y, w, h, yaw]``."""
-        return [self.x, self.y, self.w, self.h, self.yaw]
-
-
-@dataclass(frozen=True)
-class StartZone:
-    """A circular, box-free zone a reset may put the robot in: centre and radius, m."""
-
-    x: float
-    y: float
-    r: float
-
-
-def _number(raw: Any, where: str) -> float:
-    if isinstance(raw, bool) or not isinstance(raw, (int, float)):
-        raise WorldError(f"{where}: expected a number, got {raw!r}")
-    try:
-        value = float(raw)
-    except OverflowError:  # a JSON integer beyond the float range
-        value = math.inf
-    if not math.isfinite(value):
-        raise WorldError(f"{where}: must be finite, got {raw!r}")
-    return value
-
-
-def _record(raw: Any, where: str, fields: tuple[str, ...], optional: dict[str, float]) -> dict:
-    if not isinstance(raw, dict):
-        raise WorldError(f"{where}: expected an object, got {type(raw).__name__}")
-    unknown = set(raw) - set(fields) - set(optional)
-    if unknown:
-        raise WorldError(f"{where}: unknown field(s) {sorted(unknown)}")
-    values = {}
-    for name in fields:
-        if name not in raw:
-            raise WorldError(f"{where}.{name}: missing")
-        values[name] = _number(raw[name], f"{where}.{name}")
-    for name, default in optional.items():
-        values[name] = _number(raw.get(name, default), f"{where}.{name}")
-    return values
 
 
 @dataclass(frozen=True)
@@ -115,13 +62,13 @@ class World:
     # -- validation -------------------------------------------------------------
     def _validate(self) -> None:
         for name in ("width", "length"):
-            value = _number(getattr(self, name), name)
+            value = number(getattr(self, name), name)
             if value <= 0:
                 raise WorldError(f"{name}: must be > 0, got {value}")
         for i, box in enumerate(self.boxes):
             where = f"boxes[{i}]"
             for name in ("x", "y", "w", "h", "yaw"):
-                _number(getattr(box, name), f"{where}.{name}")
+                number(getattr(box, name), f"{where}.{name}")
             for name in ("w", "h"):
                 if getattr(box, name) <= 0:
                     raise WorldError(f"{where}.{name}: size must be > 0, got {getattr(box, name)}")
@@ -142,7 +89,7 @@ class World:
         for i, zone in enumerate(self.start_zones):
             where = f"start_zones[{i}]"
             for name in ("x", "y", "r"):
-                _number(getattr(zone, name), f"{where}.{name}")
+                number(getattr(zone, name), f"{where}.{name}")
             if zone.r <= 0:
                 raise WorldError(f"{where}.r: radius must be > 0, got {zone.r}")
             if (
@@ -153,7 +100,7 @@ class World:
             ):
                 raise WorldError(f"{where}: zone at ({zone.x}, {zone.y}) reaches outside the arena")
             for k, poly in enumerate(polygons):
-                if _point_polygon_distance(zone.x, zone.y, poly) < zone.r - _TOL:
+                if point_polygon_distance(zone.x, zone.y, poly) < zone.r - _TOL:
                     raise WorldError(f"{where}: zone at ({zone.x}, {zone.y}) overlaps boxes[{k}]")
 
     # -- geometry ---------------------------------------------------------------
@@ -204,14 +151,14 @@ class World:
             if not isinstance(data[name], list):
                 raise WorldError(f"{name}: expected a list, got {type(data[name]).__name__}")
         boxes = tuple(
-            Box(**_record(b, f"boxes[{i}]", ("x", "y", "w", "h"), {"yaw": 0.0}))
+            Box(**record(b, f"boxes[{i}]", ("x", "y", "w", "h"), {"yaw": 0.0}))
             for i, b in enumerate(data["boxes"])
         )
         zones = tuple(
-            StartZone(**_record(z, f"start_zones[{i}]", ("x", "y", "r"), {}))
+            StartZone(**record(z, f"start_zones[{i}]", ("x", "y", "r"), {}))
             for i, z in enumerate(data["start_zones"])
         )
-        return cls(_number(data["width"], "width"), _number(data["length"], "length"), boxes, zones)
+        return cls(number(data["width"], "width"), number(data["length"], "length"), boxes, zones)
 
     def to_json(self) -> str:
         """Canonical JSON text: the same world always gives the same bytes."""
@@ -233,10 +180,7 @@ class World:
 
     def save(self, path: str | Path) -> None:
         """Write the world as JSON, atomically (a temporary file, then a rename)."""
-        path = Path(path)
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(self.to_json())
-        tmp.replace(path)
+        atomic.write_text(path, self.to_json())
 
     @classmethod
     def load(cls, path: str | Path) -> World:
@@ -256,6 +200,6 @@ class World:
     @classmethod
     def generate(cls, seed: int = 0, **options: Any) -> World:
         """The paper's arena, seeded; see :class:`selfnav.sim.worldgen.ArenaConfig` for options."""
-        from selfnav.sim.worldgen import ArenaConfig, generate_arena
-
-        return generate_arena(seed, ArenaConfig(**options))
+        config = ArenaConfig(**options)
+        boxes, zones = arena_layout(seed, config)
+        return cls(config.width_m, config.length_m, boxes, zones)

@@ -15,9 +15,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from selfnav.sim.collision import _point_polygon_distance
+from selfnav.sim.geometry import point_polygon_distance
 from selfnav.sim.obstacles import box_polygons
-from selfnav.sim.world import Box, StartZone, World, WorldError
+from selfnav.sim.shapes import Box, StartZone, WorldError
 
 
 @dataclass(frozen=True)
@@ -114,8 +114,11 @@ def _wall_gap(poly: NDArray, cfg: ArenaConfig) -> float:
     )
 
 
-def generate_arena(seed: int = 0, config: ArenaConfig | None = None) -> World:
-    """Build the arena for ``seed``: same seed and config, same world, byte for byte."""
+def arena_layout(
+    seed: int = 0, config: ArenaConfig | None = None
+) -> tuple[tuple[Box, ...], tuple[StartZone, ...]]:
+    """The boxes and start zones of the arena for ``seed`` (``World.generate`` builds the
+    world): same seed and config, same world, byte for byte."""
     cfg = config or ArenaConfig()
     rng = np.random.default_rng(seed)
     zones = _start_zones(cfg, rng)
@@ -133,7 +136,7 @@ def generate_arena(seed: int = 0, config: ArenaConfig | None = None) -> World:
         poly = box_polygons(np.array([x, y, w, h, yaw]))[0]
         if _wall_gap(poly, cfg) < cfg.min_gap_m:
             continue
-        if any(_point_polygon_distance(z.x, z.y, poly) < z.r + cfg.zone_margin_m for z in zones):
+        if any(point_polygon_distance(z.x, z.y, poly) < z.r + cfg.zone_margin_m for z in zones):
             continue
         if len(rows) and _gaps(poly, polys).min() < cfg.min_gap_m:
             continue
@@ -144,7 +147,7 @@ def generate_arena(seed: int = 0, config: ArenaConfig | None = None) -> World:
             f"could place only {len(rows)} of {cfg.n_boxes} boxes in {cfg.max_attempts} "
             "attempts: lower n_boxes or min_gap_m, or enlarge the arena"
         )
-    return World(cfg.width_m, cfg.length_m, tuple(Box(*r) for r in rows), tuple(zones))
+    return tuple(Box(*r) for r in rows), tuple(zones)
 
 
 def _drop_lonely(rows: list, polys: NDArray, cfg: ArenaConfig) -> tuple[list, NDArray]:

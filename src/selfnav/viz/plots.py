@@ -17,6 +17,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Polygon
 from numpy.typing import NDArray
 
+from selfnav import atomic
 from selfnav.data.images import scan_to_image
 from selfnav.frames import Pose
 from selfnav.sim.lidar import LidarConfig
@@ -172,6 +173,6 @@ def render_rgb(
 def save_png(fig: Figure, path: str | Path, dpi: int = 150) -> Path:
     """Write a figure as PNG."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=dpi)
+    with atomic.atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=dpi, format="png")
     return path

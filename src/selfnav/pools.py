@@ -1,0 +1,35 @@
+"""The one policy for worker processes: how they start and how many threads each may use.
+
+Workers start from a fork server where the platform has one: it is started
+single-threaded with the named modules (and their compiled kernels) already
+imported, so each worker forks from it ready in milliseconds, never from a parent
+that may hold threads (tqdm's monitor, Arrow's pools, torch's). Elsewhere they are
+spawned. Each worker's numeric libraries use one thread, so K workers use K cores.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_all_start_methods, get_context
+from multiprocessing.context import BaseContext
+
+#: Thread-count variables of the numeric libraries (OpenMP, OpenBLAS, MKL).
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def start_context(preload: Sequence[str] = ()) -> BaseContext:
+    """The multiprocessing context workers start from (see the module docstring)."""
+    if "forkserver" in get_all_start_methods():
+        context = get_context("forkserver")
+        context.set_forkserver_preload(list(preload))
+        return context
+    return get_context("spawn")
+
+
+def process_pool(workers: int, preload: Sequence[str] = ()) -> ProcessPoolExecutor:
+    """A pool of ``workers`` processes under the policy above."""
+    for name in THREAD_VARIABLES:  # the fork server and spawned children inherit these
+        os.environ.setdefault(name, "1")
+    return ProcessPoolExecutor(workers, mp_context=start_context(preload))

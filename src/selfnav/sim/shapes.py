@@ -1,0 +1,66 @@
+"""The parts a world is made of: boxes, start zones, and the error a bad one raises.
+
+They sit below both the world model and its generator, which build worlds from them.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+
+class WorldError(ValueError):
+    """A world description that is malformed or physically impossible."""
+
+
+@dataclass(frozen=True)
+class Box:
+    """A box obstacle: centre (m), size along its own x and y (m), yaw (rad)."""
+
+    x: float
+    y: float
+    w: float
+    h: float
+    yaw: float = 0.0
+
+    def as_row(self) -> list[float]:
+        """``[x, y, w, h, yaw]``."""
+        return [self.x, self.y, self.w, self.h, self.yaw]
+
+
+@dataclass(frozen=True)
+class StartZone:
+    """A circular, box-free zone a reset may put the robot in: centre and radius, m."""
+
+    x: float
+    y: float
+    r: float
+
+
+def number(raw: Any, where: str) -> float:
+    if isinstance(raw, bool) or not isinstance(raw, (int, float)):
+        raise WorldError(f"{where}: expected a number, got {raw!r}")
+    try:
+        value = float(raw)
+    except OverflowError:  # a JSON integer beyond the float range
+        value = math.inf
+    if not math.isfinite(value):
+        raise WorldError(f"{where}: must be finite, got {raw!r}")
+    return value
+
+
+def record(raw: Any, where: str, fields: tuple[str, ...], optional: dict[str, float]) -> dict:
+    if not isinstance(raw, dict):
+        raise WorldError(f"{where}: expected an object, got {type(raw).__name__}")
+    unknown = set(raw) - set(fields) - set(optional)
+    if unknown:
+        raise WorldError(f"{where}: unknown field(s) {sorted(unknown)}")
+    values = {}
+    for name in fields:
+        if name not in raw:
+            raise WorldError(f"{where}.{name}: missing")
+        values[name] = number(raw[name], f"{where}.{name}")
+    for name, default in optional.items():
+        values[name] = number(raw.get(name, default), f"{where}.{name}")
+    return values

@@ -1,6 +1,6 @@
 """Collection speed and memory: good decisions/s (1 and 2 workers), the expert's rate, peak RSS.
 
-Every figure is end to end through :func:`selfnav.collection.job.collect`:
+Every figure is end to end through :func:`selfnav.collection.collect`:
 walking, scanning the kept poses, building the tables and writing the Parquet
 shards. The memory run drives one worker in-process for at least
 ``--memory-decisions`` decisions and samples the resident set after every
@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 
 from selfnav import Simulator, World
-from selfnav.collection.job import CollectConfig, collect
+from selfnav.collection import CollectConfig, collect
 
 
 def rss_mb() -> float:

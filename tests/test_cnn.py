@@ -95,7 +95,7 @@ def test_numpy_path_with_random_batch_norm_statistics():
 
 def test_model_directory_round_trip(models):
     path = models[2]
-    assert {p.name for p in path.iterdir()} >= {WEIGHTS_FILE, META_FILE, "curves.csv", "curves.png"}
+    assert {p.name for p in path.iterdir()} >= {WEIGHTS_FILE, META_FILE, "curves.csv"}
     model = load_model(path)
     meta = model.metadata
     assert meta["format"] == "selfnav-model/1"

@@ -15,7 +15,9 @@ import pyarrow as pa
 import pytest
 
 from selfnav import Box, Decision, Pose, Simulator, StartZone, World
-from selfnav.collection.job import CollectConfig, chunk_rng, collect, collect_chunk
+from selfnav.collection import CollectConfig, collect
+from selfnav.collection.chunks import collect_chunk
+from selfnav.collection.config import chunk_rng
 from selfnav.collection.unsupervised import PaperRules, UnsupervisedWalker
 from selfnav.data import records
 from selfnav.sim.compiled import Arena, at_goal, fits, move, random_reset

@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
+import re
 from pathlib import Path
+from typing import Any
 
 
 def point(text: str) -> tuple[float, float]:
@@ -60,3 +63,51 @@ def non_negative_int(text: str) -> int:
 def run_file(path: Path) -> Path:
     """A run given as its directory (holding ``run.npz``) or as the ``.npz`` itself."""
     return path / "run.npz" if path.is_dir() else path
+
+
+#: One entry of a Google-style ``Attributes:`` section: ``name: text`` or ``a, b: text``.
+_ENTRY = re.compile(r"^ {8}(\w+(?:, \w+)*): (.*)$")
+
+
+def field_docs(config: type) -> dict[str, str]:
+    """Each field's description from a dataclass's Google-style ``Attributes:`` section."""
+    lines = (config.__doc__ or "").splitlines()
+    starts = [i for i, line in enumerate(lines) if line.strip() == "Attributes:"]
+    docs: dict[str, str] = {}
+    names: list[str] = []
+    for line in lines[starts[0] + 1 :] if starts else []:
+        if not line.strip():
+            break
+        entry = _ENTRY.match(line)
+        if entry:
+            names = entry.group(1).split(", ")
+            docs.update(dict.fromkeys(names, entry.group(2)))
+        else:
+            for name in names:
+                docs[name] += " " + line.strip()
+    return docs
+
+
+def config_argument(
+    parser: argparse.ArgumentParser,
+    config: type,
+    name: str,
+    *flags: str,
+    **kwargs: Any,
+) -> None:
+    """Add an option for field ``name`` of the dataclass ``config``, which stays the one
+    source of its default, its choices (``metadata={"choices": ...}``) and its help."""
+    spec = next(f for f in dataclasses.fields(config) if f.name == name)
+    default = spec.default
+    kwargs.setdefault("default", default)
+    if "choices" in spec.metadata:
+        kwargs.setdefault("choices", spec.metadata["choices"])
+    help_text = kwargs.pop("help", None) or field_docs(config).get(name, "").rstrip(".")
+    kwargs["help"] = f"{help_text} (default: {kwargs['default']})"
+    parser.add_argument(*(flags or (f"--{name.replace('_', '-')}",)), dest=name, **kwargs)
+
+
+def config_from(args: argparse.Namespace, config: type, **values: Any) -> Any:
+    """Build ``config`` from the parsed options named after its fields, plus ``values``."""
+    names = {f.name for f in dataclasses.fields(config)}
+    return config(**{k: v for k, v in vars(args).items() if k in names}, **values)

@@ -13,6 +13,7 @@ import os
 from pathlib import Path
 
 from selfnav.cli.args import finite, non_negative_int, positive_int
+from selfnav.evaluation.protocol import PAPER_DECISIONS
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -28,7 +29,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory")
     p.add_argument("--output-bias", type=finite, metavar="X", help="CNN output bias x (0..0.25)")
-    p.add_argument("--decisions", type=positive_int, default=9999, help="moves per run (9999)")
+    p.add_argument(
+        "--decisions",
+        type=positive_int,
+        default=PAPER_DECISIONS,
+        help=f"moves per run ({PAPER_DECISIONS})",
+    )
     p.add_argument("--seeds", type=positive_int, default=5, help="runs, seeds 0..N-1 (5)")
     p.add_argument("--world", type=Path, metavar="W.json", help="world (default arena seed 0)")
     p.add_argument("--world-seed", type=int, default=0, help="default arena's seed (0)")
@@ -50,6 +56,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from selfnav.evaluation.protocol import evaluate, save_evaluation
     from selfnav.sim.world import World
+    from selfnav.viz.plots import plot_trajectories
 
     options = {}
     if args.output_bias is not None:
@@ -71,6 +78,7 @@ def run(args: argparse.Namespace) -> int:
         progress=not args.quiet and workers == 1,
     )
     files = save_evaluation(evaluation, args.out)
+    files["plot"] = plot_trajectories(evaluation, Path(args.out) / "trajectories.png")
     print(evaluation.table())
     print(f"wrote {files['metrics']}, {files['plot']}, {files['trajectories']}")
     return 0

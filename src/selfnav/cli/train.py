@@ -11,10 +11,13 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import get_args
 
-from selfnav.cli.args import percent, positive_float, positive_int
-
-SOURCES = ("unsupervised", "expert", "human", "policy")
+from selfnav.cli.args import config_argument, percent, positive_float, positive_int
+from selfnav.data.images import Downsample
+from selfnav.data.records import SOURCES
+from selfnav.data.training_sets import PER_DECISION, Kind
+from selfnav.model.training import PROFILES, TrainConfig
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -36,27 +39,28 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--kind",
-        choices=("supervised", "biased", "collision-avoidance"),
+        choices=get_args(Kind),
         help="override the training-set kind the other options imply",
     )
-    p.add_argument("--profile", choices=("paper", "quick"), default="paper", help="(paper)")
-    p.add_argument("--seed", type=int, default=0, help="set, split, weights, shuffling (0)")
+    p.add_argument("--profile", choices=tuple(PROFILES), default="paper", help="(paper)")
+    config_argument(p, TrainConfig, "seed", type=int, help="set, split, weights, shuffling")
     p.add_argument(
-        "--per-decision", type=positive_int, default=20_000, help="images per decision (20000)"
+        "--per-decision",
+        type=positive_int,
+        default=PER_DECISION,
+        help=f"images per decision ({PER_DECISION})",
     )
-    p.add_argument("--downsampling", choices=("stride", "min"), default="stride")
+    p.add_argument("--downsampling", choices=get_args(Downsample), default="stride")
     p.add_argument("--epochs", type=positive_int, help="override the profile's epochs")
     p.add_argument("--learning-rate", type=positive_float, help="override the learning rate")
     p.add_argument("--batch-size", type=positive_int, help="override the mini-batch size")
-    p.add_argument(
-        "--threads", type=positive_int, default=1, help="torch threads (1: fastest when shared)"
-    )
+    config_argument(p, TrainConfig, "threads", type=positive_int)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from selfnav.data.training_sets import Kind, build_training_set
+    from selfnav.data.training_sets import build_training_set
     from selfnav.model.spec import ModelSpec
     from selfnav.model.training import profile, train_and_save
 
@@ -103,7 +107,14 @@ def run(args: argparse.Namespace) -> int:
         extra_metadata={"profile": args.profile, "records": str(args.data)},
     )
     from selfnav.model.store import load_model
+    from selfnav.model.training import read_curves_csv
+    from selfnav.viz.plots import plot_curves
 
+    plot_curves(
+        read_curves_csv(out / "curves.csv"),
+        out / "curves.png",
+        title=f"{spec.image_type} CNN, {kind} set, seed {config.seed}",
+    )
     t = load_model(out).metadata["training"]
     val = t["final_val_accuracy"]
     print(

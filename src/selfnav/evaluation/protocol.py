@@ -215,24 +215,9 @@ def evaluate(
     )
 
 
-def plot_trajectories(evaluation: Evaluation, path: str | Path, title: str | None = None) -> Path:
-    """Every seed's path on the training world, one colour each: the paper's Figure 6."""
-    from selfnav.viz.plots import arena_figure, draw_path, save_png
-
-    fig = arena_figure(evaluation.world)
-    ax = fig.axes[0]
-    colours = ["tab:blue", "tab:red", "tab:green", "tab:purple", "tab:orange", "tab:cyan"]
-    for i, run in enumerate(evaluation.runs):
-        draw_path(ax, run.trajectory.path_pieces(), colours[i % len(colours)], f"seed {run.seed}")
-    ax.legend(loc="upper right", fontsize=6)
-    ax.set_title(
-        title or f"{Path(evaluation.controller).name}: {evaluation.decisions} decisions", fontsize=8
-    )
-    return save_png(fig, path)
-
-
 def save_evaluation(evaluation: Evaluation, out: str | Path) -> dict[str, Path]:
-    """Write ``metrics.json``, ``trajectories.png`` and ``trajectories.npz`` to ``out``."""
+    """Write ``metrics.json`` and ``trajectories.npz`` to ``out`` (the command line adds
+    ``trajectories.png``, drawn by :func:`selfnav.viz.plots.plot_trajectories`)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     metrics = out / "metrics.json"
@@ -246,5 +231,4 @@ def save_evaluation(evaluation: Evaluation, out: str | Path) -> dict[str, Path]:
     npz = out / "trajectories.npz"
     with atomic.atomic_path(npz) as tmp, tmp.open("wb") as handle:
         np.savez_compressed(handle, **arrays)  # type: ignore[arg-type]
-    png = plot_trajectories(evaluation, out / "trajectories.png")
-    return {"metrics": metrics, "trajectories": npz, "plot": png}
+    return {"metrics": metrics, "trajectories": npz}

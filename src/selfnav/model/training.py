@@ -246,38 +246,6 @@ def read_curves_csv(path: str | Path) -> list[dict]:
         ]
 
 
-def plot_curves(curves: list[dict], path: str | Path, title: str = "training progress") -> Path:
-    """Accuracy and loss against iteration, training and validation: the paper's Figure A2."""
-    from selfnav.viz.plots import new_figure, save_png
-
-    it = np.array([c["iteration"] for c in curves], dtype=float)
-    fig = new_figure((8, 6))
-    ax_acc, ax_loss = fig.subplots(2, 1, sharex=True)
-    k = max(1, len(it) // 100)
-    kernel = np.ones(k) / k
-    for ax, key, label in ((ax_acc, "accuracy", "accuracy"), (ax_loss, "loss", "loss")):
-        raw = np.array([c[f"train_{key}"] for c in curves], dtype=float)
-        ax.plot(it, raw, color="tab:blue", alpha=0.25, lw=0.5)
-        if len(raw) >= k:
-            ax.plot(
-                it[k - 1 :],
-                np.convolve(raw, kernel, mode="valid"),
-                color="tab:blue",
-                label="training (smoothed)",
-            )
-        val = [(c["iteration"], c[f"val_{key}"]) for c in curves if c[f"val_{key}"] is not None]
-        if val:
-            vi, vv = zip(*val, strict=True)
-            ax.plot(vi, vv, "o--", color="black", ms=3, label="validation")
-        ax.set_ylabel(label)
-        ax.grid(alpha=0.3)
-        ax.legend(loc="best", fontsize=8)
-    ax_acc.set_ylim(0, 1)
-    ax_loss.set_xlabel("iteration")
-    ax_acc.set_title(title, fontsize=9)
-    return save_png(fig, path)
-
-
 def train_and_save(
     data: TrainingSet,
     spec: ModelSpec,
@@ -286,7 +254,8 @@ def train_and_save(
     progress: bool = False,
     extra_metadata: dict[str, Any] | None = None,
 ) -> Path:
-    """Train, then write the model directory: weights, model.json, curves.csv, curves.png."""
+    """Train, then write the model directory: weights, model.json and curves.csv (the
+    command line adds curves.png, drawn by :func:`selfnav.viz.plots.plot_curves`)."""
     from selfnav.model.store import save_model
 
     config = config or TrainConfig()
@@ -299,9 +268,4 @@ def train_and_save(
     }
     save_model(out, spec, result.tensors, meta)
     write_curves_csv(result.curves, out / "curves.csv")
-    plot_curves(
-        result.curves,
-        out / "curves.png",
-        title=f"{spec.image_type} CNN, {data.summary.get('kind', '')} set, seed {config.seed}",
-    )
     return out

@@ -17,7 +17,15 @@ from selfnav.reproduce.paper import paper_row
 from selfnav.reproduce.plan import Plan
 from selfnav.reproduce.runner import StepCache
 from selfnav.reproduce.step_kinds import MODEL_DIR, TRAJECTORY_FILE, world_for
-from selfnav.viz.plots import arena_figure, draw_arena, draw_path, new_figure, save_png, scan_figure
+from selfnav.viz.plots import (
+    arena_figure,
+    draw_arena,
+    draw_path,
+    new_figure,
+    plot_curves,
+    save_png,
+    scan_figure,
+)
 
 FIGURES = {
     "fig2": "fig2_images.png",
@@ -52,7 +60,7 @@ def fig_a1_arena(plan: Plan, path: Path) -> Path:
 
 def fig_a2_training(plan: Plan, cache: StepCache, path: Path) -> Path:
     """Training curves of the 30 % training-bias network (the nearest bias if not run)."""
-    from selfnav.model.training import plot_curves, read_curves_csv
+    from selfnav.model.training import read_curves_csv
 
     biases = [r for r in plan.rows if r.experiment == "training_bias" and r.models]
     unsup = [r for r in biases if r.settings.get("training_set") == "biased"]

@@ -33,7 +33,7 @@ def world_for(seed: int) -> World:
 
 def collect_task(config: dict[str, Any], inputs: list[Path], out: Path, context: dict) -> dict:
     """Collect records into ``out/`` (resuming the shards a killed run left there)."""
-    from selfnav.collection.job import CollectConfig, collect
+    from selfnav.collection import CollectConfig, collect
     from selfnav.data.records import read_manifest
 
     options = dict(config)

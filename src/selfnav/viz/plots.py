@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 
 from selfnav import atomic
 from selfnav.data.images import scan_to_image
+from selfnav.evaluation.protocol import Evaluation
 from selfnav.frames import Pose
 from selfnav.sim.lidar import LidarConfig
 from selfnav.sim.world import World
@@ -176,3 +177,47 @@ def save_png(fig: Figure, path: str | Path, dpi: int = 150) -> Path:
     with atomic.atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=dpi, format="png")
     return path
+
+
+def plot_curves(curves: list[dict], path: str | Path, title: str = "training progress") -> Path:
+    """Accuracy and loss against iteration, training and validation: the paper's Figure A2."""
+    it = np.array([c["iteration"] for c in curves], dtype=float)
+    fig = new_figure((8, 6))
+    ax_acc, ax_loss = fig.subplots(2, 1, sharex=True)
+    k = max(1, len(it) // 100)
+    kernel = np.ones(k) / k
+    for ax, key, label in ((ax_acc, "accuracy", "accuracy"), (ax_loss, "loss", "loss")):
+        raw = np.array([c[f"train_{key}"] for c in curves], dtype=float)
+        ax.plot(it, raw, color="tab:blue", alpha=0.25, lw=0.5)
+        if len(raw) >= k:
+            ax.plot(
+                it[k - 1 :],
+                np.convolve(raw, kernel, mode="valid"),
+                color="tab:blue",
+                label="training (smoothed)",
+            )
+        val = [(c["iteration"], c[f"val_{key}"]) for c in curves if c[f"val_{key}"] is not None]
+        if val:
+            vi, vv = zip(*val, strict=True)
+            ax.plot(vi, vv, "o--", color="black", ms=3, label="validation")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+        ax.legend(loc="best", fontsize=8)
+    ax_acc.set_ylim(0, 1)
+    ax_loss.set_xlabel("iteration")
+    ax_acc.set_title(title, fontsize=9)
+    return save_png(fig, path)
+
+
+def plot_trajectories(evaluation: Evaluation, path: str | Path, title: str | None = None) -> Path:
+    """Every seed's path on the training world, one colour each: the paper's Figure 6."""
+    fig = arena_figure(evaluation.world)
+    ax = fig.axes[0]
+    colours = ["tab:blue", "tab:red", "tab:green", "tab:purple", "tab:orange", "tab:cyan"]
+    for i, run in enumerate(evaluation.runs):
+        draw_path(ax, run.trajectory.path_pieces(), colours[i % len(colours)], f"seed {run.seed}")
+    ax.legend(loc="upper right", fontsize=6)
+    ax.set_title(
+        title or f"{Path(evaluation.controller).name}: {evaluation.decisions} decisions", fontsize=8
+    )
+    return save_png(fig, path)

@@ -1,0 +1,132 @@
+"""One chunk of a collection job: walk, scan the kept poses, and write the shard.
+
+A chunk is the unit of work handed to a worker (a local process or a Ray task);
+everything it draws comes from :func:`~selfnav.collection.config.chunk_rng`, so its
+records never depend on which worker ran it.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+
+from selfnav import vocabulary
+from selfnav.collection.config import EPISODE_STRIDE, CollectConfig, chunk_rng, shard_name
+from selfnav.collection.expert_data import ExpertWalker
+from selfnav.collection.unsupervised import PaperRules, RawRecords, UnsupervisedWalker
+from selfnav.controllers.expert import ExpertConfig
+from selfnav.data import records
+from selfnav.frames import yaw_to_bearing_deg
+from selfnav.sim.compiled import Arena
+from selfnav.sim.kinematics import RobotConfig
+from selfnav.sim.lidar import Lidar
+from selfnav.sim.world import World
+
+#: Rows scanned per compiled call when a chunk's table is built (bounds memory).
+SCAN_BLOCK = 4096
+
+
+def records_table(
+    raw: RawRecords,
+    world: World,
+    config: CollectConfig,
+    chunk: int,
+    lidar: Lidar | None = None,
+) -> pa.Table:
+    """Scan each record's pose (exactly, no noise) and build its records table."""
+    lidar = lidar or Lidar(world.obstacles)
+    n = len(raw)
+    ranges = np.empty((n, lidar.config.beams), dtype=np.float32)
+    for start in range(0, n, SCAN_BLOCK):
+        block = raw.poses[start : start + SCAN_BLOCK]
+        ranges[start : start + len(block)] = lidar.scan_many(block)
+    if n and raw.episodes.max() >= EPISODE_STRIDE:
+        raise RuntimeError(f"chunk {chunk}: more than {EPISODE_STRIDE} runs; use smaller chunks")
+    return records.decision_table(
+        ranges,
+        raw.poses,
+        yaw_to_bearing_deg(raw.poses[:, 2]) if n else np.empty(0),
+        raw.decisions,
+        raw.good,
+        goal_bearing_deg=config.goal_bearing_deg,
+        source=config.source,
+        world_id=world.world_id,
+        seed=config.seed,
+        episodes=chunk * EPISODE_STRIDE + raw.episodes,
+        steps=raw.steps,
+    )
+
+
+def folder_counts(table: pa.Table) -> dict[str, int]:
+    """Good records per ``<sector>_<decision>`` folder, all twelve listed."""
+    good = table.filter(pc.equal(table.column("label"), "good"))
+    names, counts = np.unique(records.folder_names(good).astype(str), return_counts=True)
+    found = dict(zip(names.tolist(), counts.tolist(), strict=True))
+    return {f: int(found.get(f, 0)) for f in vocabulary.FOLDERS}
+
+
+def collect_chunk(
+    world: World, config: CollectConfig, index: int, robot: RobotConfig | None = None
+) -> tuple[pa.Table, dict[str, Any]]:
+    """Run chunk ``index`` of a job: its records and the facts of how they were made."""
+    targets = config.chunk_targets()
+    if not 0 <= index < len(targets):
+        raise ValueError(f"chunk {index} is outside the job's {len(targets)} chunks")
+    target = targets[index]
+    started = time.perf_counter()
+    rng = chunk_rng(config.seed, index)
+    walker: UnsupervisedWalker | ExpertWalker
+    if config.mode == "unsupervised":
+        arena = Arena.build(world, robot, config.goal_bearing_deg)
+        walker = UnsupervisedWalker(arena, rng, PaperRules(config.horizon, config.reset_at_goal))
+    else:
+        walker = ExpertWalker(
+            world,
+            rng,
+            robot,
+            config.goal_bearing_deg,
+            ExpertConfig(config.depth),
+            config.north_reset,
+        )
+    raw = walker.run(target, max_decisions=target * config.max_decisions_per_good)
+    if walker.good < target:
+        raise RuntimeError(
+            f"chunk {index}: only {walker.good} good decisions in {walker.counts['decisions']} "
+            "decisions; the world leaves the robot no room to move"
+        )
+    table = records_table(raw, world, config, index)
+    stats: dict[str, Any] = {
+        "chunk": index,
+        "mode": config.mode,
+        "good": int(walker.good),
+        "records": int(table.num_rows),
+        **walker.counts,
+        "folders": folder_counts(table),
+        "seconds": round(time.perf_counter() - started, 3),
+    }
+    return table, stats
+
+
+def write_chunk(
+    out: Path, world: World, config: CollectConfig, index: int, robot: RobotConfig | None = None
+) -> dict[str, Any]:
+    """Run chunk ``index`` and write its shard; returns its stats."""
+    table, stats = collect_chunk(world, config, index, robot)
+    write_table(out, index, table, stats, config.compression)
+    return stats
+
+
+def write_table(out: Path, index: int, table: pa.Table, stats: dict, compression: str) -> None:
+    """Write chunk ``index``'s shard; a failure names the shard and says how to go on."""
+    try:
+        records.write_shard(out, table, shard_name(index), stats=stats, compression=compression)
+    except OSError as exc:
+        raise OSError(
+            f"cannot write shard {shard_name(index)} in {out} ({exc.strerror or exc}); "
+            "the shards already written are intact, and --resume carries on from them"
+        ) from None

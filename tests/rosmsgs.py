@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+import pytest
+
+# The message builders use rosbags' type store (the bag extra); without it the ROS tests skip.
+pytest.importorskip("rosbags", reason="the bag extra: pip install selfnav[bag]")
+
 from selfnav.ros.messages import imu, laserscan
 
 __all__ = ["URG_ANGLE_MAX", "URG_ANGLE_MIN", "URG_BEAMS", "imu", "laserscan"]

@@ -3,6 +3,10 @@
 import numpy as np
 import pyarrow.dataset as ds
 import pytest
+
+pytest.importorskip("rosbags", reason="the bag extra: pip install selfnav[bag]")
+pytest.importorskip("mcap", reason="the bag extra: pip install selfnav[bag]")
+
 from mcap.reader import make_reader
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import StoragePlugin, Writer

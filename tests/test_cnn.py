@@ -8,7 +8,9 @@ import sys
 
 import numpy as np
 import pytest
-import torch
+
+torch = pytest.importorskip("torch", reason="training needs the train extra")
+
 from synthetic_records import make_records
 
 from selfnav.data.training_sets import build_training_set

@@ -500,6 +500,7 @@ def test_a_world_with_no_room_gives_up_clearly(tmp_path):
 
 def test_ray_backend_writes_the_same_records_as_local_workers(tmp_path, default_world):
     # CI installs the ray extra, so this runs on a local Ray there.
+    pytest.importorskip("ray", reason="the ray extra: pip install selfnav[ray]")
     config = CollectConfig(good=1000, chunk_good=300)
     collect(default_world, config, tmp_path / "ray", backend="ray", workers=2)
     collect(default_world, config, tmp_path / "local")

@@ -27,6 +27,7 @@ def world():
 
 @pytest.fixture(scope="module")
 def model_dirs(tmp_path_factory):
+    pytest.importorskip("torch", reason="training needs the train extra")
     records = make_records(100, seed=21)
     out = {}
     for rows in (1, 2):

@@ -2,11 +2,11 @@
 
 import warnings
 
-import gymnasium as gym
 import numpy as np
 import pytest
-import stable_baselines3 as sb3
-import torch
+
+gym = pytest.importorskip("gymnasium", reason="the gym extra: pip install selfnav[gym]")
+
 from gymnasium.utils.env_checker import check_env
 
 import selfnav.envs
@@ -81,6 +81,8 @@ def test_bad_options_and_actions_are_refused_clearly():
 
 
 def test_stable_baselines3_trains_on_the_env():
+    sb3 = pytest.importorskip("stable_baselines3", reason="the rl extra")
+    torch = pytest.importorskip("torch", reason="the train extra")
     torch.set_num_threads(1)
     env = gym.make(selfnav.envs.ENV_ID, observation="image2", max_episode_steps=50)
     model = sb3.PPO("MlpPolicy", env, n_steps=64, batch_size=32, n_epochs=1, seed=0, verbose=0)

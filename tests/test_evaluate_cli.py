@@ -57,6 +57,7 @@ def test_worker_processes_give_the_same_numbers():
 
 
 def test_evaluate_a_model_with_output_bias(tmp_path):
+    pytest.importorskip("torch", reason="training needs the train extra")
     data = build_training_set(make_records(60, seed=5), rows=1, per_decision=80)
     model = train_and_save(
         data, ModelSpec(rows=1), tmp_path / "m", TrainConfig(epochs=1, batch_size=16, threads=1)

@@ -3,9 +3,12 @@
 import json
 
 import numpy as np
-import onnx
 import pytest
-import torch
+
+onnx = pytest.importorskip("onnx", reason="the onnx extra")
+pytest.importorskip("onnxruntime", reason="the deploy extra")
+torch = pytest.importorskip("torch", reason="the train extra")
+
 from onnx import TensorProto, helper
 
 from selfnav import Simulator, World, scan_to_image

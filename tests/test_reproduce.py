@@ -56,6 +56,7 @@ def _expected_ids(profile):
 
 @pytest.fixture(scope="module")
 def smoke(tmp_path_factory):
+    pytest.importorskip("torch", reason="training needs the train extra")
     out = tmp_path_factory.mktemp("reproduce") / "smoke"
     assert main(["reproduce", "--profile", "smoke", "--out", str(out), "--quiet"]) == 0
     return out

@@ -15,6 +15,7 @@ from selfnav.model import load_model
 
 @pytest.fixture(scope="module")
 def records_dir(tmp_path_factory):
+    pytest.importorskip("torch", reason="training needs the train extra")
     table = pa.concat_tables(
         [make_records(90, seed=31), make_records(40, seed=32, source="expert")]
     )

@@ -6,8 +6,9 @@ os.environ["SDL_VIDEODRIVER"] = "dummy"
 
 import numpy as np
 import pyarrow.dataset as ds
-import pygame
 import pytest
+
+pygame = pytest.importorskip("pygame", reason="the window extra: pip install selfnav[window]")
 
 from selfnav import Pose, Simulator, World
 from selfnav.collection.manual import ManualSession

@@ -17,6 +17,7 @@ from selfnav.cli import (
     bag,
     collect,
     demo,
+    drive,
     evaluate,
     export,
     export_images,
@@ -24,7 +25,7 @@ from selfnav.cli import (
     scan,
     stats,
     train,
-    window,
+    watch,
     world,
 )
 
@@ -40,7 +41,8 @@ COMMANDS = (
     train,
     evaluate,
     export,
-    window,
+    drive,
+    watch,
     reproduce,
 )
 

@@ -111,3 +111,10 @@ def config_from(args: argparse.Namespace, config: type, **values: Any) -> Any:
     """Build ``config`` from the parsed options named after its fields, plus ``values``."""
     names = {f.name for f in dataclasses.fields(config)}
     return config(**{k: v for k, v in vars(args).items() if k in names}, **values)
+
+
+def world_from_args(args: argparse.Namespace) -> Any:
+    """The world a command runs in: ``--world`` if given, else the arena of ``--world-seed``."""
+    from selfnav.sim.world import World
+
+    return World.load(args.world) if args.world else World.generate(seed=args.world_seed)

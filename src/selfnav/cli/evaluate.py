@@ -12,7 +12,7 @@ import argparse
 import os
 from pathlib import Path
 
-from selfnav.cli.args import finite, non_negative_int, positive_int
+from selfnav.cli.args import finite, non_negative_int, positive_int, world_from_args
 from selfnav.evaluation.protocol import PAPER_DECISIONS
 
 
@@ -55,7 +55,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from selfnav.evaluation.protocol import evaluate, save_evaluation
-    from selfnav.sim.world import World
     from selfnav.viz.plots import plot_trajectories
 
     options = {}
@@ -63,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
         if args.output_bias < 0:
             raise ValueError(f"--output-bias must be >= 0, got {args.output_bias:g}")
         options["output_bias"] = args.output_bias
-    world = World.load(args.world) if args.world else World.generate(seed=args.world_seed)
+    world = world_from_args(args)
     runs = args.seeds * (1 + args.unseen_worlds)
     workers = args.workers or max(1, min(runs, os.cpu_count() or 1))
     evaluation = evaluate(

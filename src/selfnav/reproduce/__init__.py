@@ -6,10 +6,11 @@
     outcome = reproduce(get_profile("quick"), "out/quick", workers=2)
     outcome.files["markdown"]   # out/quick/report.md
 
-Modules: :mod:`~.profiles` (budgets), :mod:`~.experiments` (what the paper ran,
-as steps), :mod:`~.steps` (the cache and runner), :mod:`~.tasks` (what a step
-does), :mod:`~.results` (rows and findings), :mod:`~.paper` (its numbers),
-:mod:`~.figures` and :mod:`~.report` (what a reader sees).
+Modules: :mod:`~.profiles` (budgets), :mod:`~.plan` (what the paper ran, as
+steps), :mod:`~.runner` (the step cache and the runner that fills it),
+:mod:`~.step_kinds` (what each kind of step does), :mod:`~.results` (rows and
+findings), :mod:`~.paper` (its numbers), :mod:`~.figures` and :mod:`~.report`
+(what a reader sees), :mod:`~.pipeline` (all of it, in order).
 """
 
 from selfnav.reproduce.pipeline import Outcome, reproduce

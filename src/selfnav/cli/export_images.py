@@ -12,10 +12,13 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import get_args
 
 import numpy as np
 
 from selfnav.cli.args import positive_int
+from selfnav.data.images import Downsample
+from selfnav.data.records import LABELS
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -30,9 +33,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--image", choices=("1x67", "2x67"), default="2x67", help="image kind (2x67)")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="new or empty directory")
     p.add_argument("--fill", type=positive_int, metavar="N", help="top short folders up to N")
-    p.add_argument("--label", choices=("good", "bad"), default="good", help="records to export")
+    p.add_argument("--label", choices=LABELS, default="good", help="records to export")
     p.add_argument(
-        "--downsampling", choices=("stride", "min"), default="stride", help="67 of 667 beams"
+        "--downsampling", choices=get_args(Downsample), default="stride", help="67 of 667 beams"
     )
     p.add_argument("--seed", type=int, default=0, help="augmentation seed (0)")
     p.set_defaults(func=run)

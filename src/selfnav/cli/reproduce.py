@@ -17,6 +17,7 @@ import sys
 from pathlib import Path
 
 from selfnav.cli.args import positive_int
+from selfnav.collection.config import BACKENDS
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -47,7 +48,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="processes for collection, training, evaluation (default: up to 2, the CPUs)",
     )
     p.add_argument(
-        "--backend", choices=("local", "ray"), default="local", help="collection backend (local)"
+        "--backend", choices=BACKENDS, default="local", help="collection backend (local)"
     )
     p.add_argument("--seeds", type=positive_int, metavar="R", help="evaluation seeds per setting")
     p.add_argument(

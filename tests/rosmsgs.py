@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+from selfnav.ros.laserscan import URG_LAYOUT
 from selfnav.ros.messages import imu, laserscan
 
 __all__ = ["URG_ANGLE_MAX", "URG_ANGLE_MIN", "URG_BEAMS", "imu", "laserscan"]
 
 #: The URG-04LX as urg_node publishes it.
-URG_BEAMS = 683
-URG_ANGLE_MIN = -2.086213718
-URG_ANGLE_MAX = 2.092349435
+URG_BEAMS = URG_LAYOUT.beams
+URG_ANGLE_MIN = URG_LAYOUT.angle_min
+URG_ANGLE_MAX = URG_LAYOUT.angle_max

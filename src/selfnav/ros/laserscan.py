@@ -9,7 +9,7 @@ onto the model's beams, so a real scan and a simulated one take the same path.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -112,7 +112,57 @@ def resample(
 
 
 def laserscan_to_ranges(msg: Any, target: LidarConfig | None = None) -> NDArray[np.float64]:
-    """A LaserScan message as the model's ranges (667,), REP 117 encoded."""
+    """A LaserScan message as the model's ranges (667,), REP 117 encoded.
+
+    Raises:
+        ScanError: inconsistent fields, or not one valid beam (all NaN reads as free
+            space to a controller, so such a scan is refused, not driven on).
+    """
     geometry = scan_geometry(msg)
     cleaned = clean_ranges(np.asarray(msg.ranges), geometry.range_min, geometry.range_max)
+    if np.isnan(cleaned).all():
+        raise ScanError(f"scan has no valid range: all {geometry.count} beams are NaN or invalid")
     return resample(cleaned, geometry, target)
+
+
+@dataclass(frozen=True)
+class ScanLayout:
+    """The beams a scanner publishes, and the lidar model that casts them.
+
+    Attributes:
+        name: ``model`` or ``urg``.
+        angle_min, angle_max: first and last beam angle, radians CCW from forward.
+        beams: number of beams.
+    """
+
+    name: str
+    angle_min: float
+    angle_max: float
+    beams: int
+
+    @property
+    def angle_increment(self) -> float:
+        return (self.angle_max - self.angle_min) / (self.beams - 1)
+
+    @property
+    def centre(self) -> float:
+        """Angle of the middle of the field of view (a URG's is 3 mrad left of forward)."""
+        return (self.angle_max + self.angle_min) / 2.0
+
+    def lidar(self, base: LidarConfig | None = None) -> LidarConfig:
+        """The lidar model with these beams (symmetric about :attr:`centre`)."""
+        fov = math.degrees(self.angle_max - self.angle_min)
+        return replace(base or LidarConfig(), beams=self.beams, fov_deg=fov)
+
+
+_MODEL = LidarConfig()
+#: The simulator's own beams: 667 over 240 degrees.
+MODEL_LAYOUT = ScanLayout(
+    "model",
+    _MODEL.angle_min,
+    _MODEL.angle_min + (_MODEL.beams - 1) * _MODEL.angle_increment,
+    _MODEL.beams,
+)
+#: The Hokuyo URG-04LX as urg_node publishes it: 683 beams, -2.086 to +2.092 rad.
+URG_LAYOUT = ScanLayout("urg", -2.086213718, 2.092349435, 683)
+LAYOUTS = {layout.name: layout for layout in (MODEL_LAYOUT, URG_LAYOUT)}

@@ -94,33 +94,49 @@ class Navigator:
         self._motion_end = -math.inf
         self._command = STOP
         self._reason = ""
+        self._refusals: dict[str, str] = {}
+        #: Decisions taken so far.
+        self.decisions = 0
 
     # -- inputs ----------------------------------------------------------------
+    def _refuse(self, what: str, problem: str) -> bool:
+        """Drop an input; log why once per new problem (a sensor may repeat one at 10 Hz)."""
+        if self._refusals.get(what) != problem:
+            self.log(f"refused {what}: {problem}; stopping")
+        self._refusals[what] = problem
+        return False
+
+    def _accept(self, what: str) -> None:
+        if self._refusals.pop(what, None) is not None:
+            self.log(f"{what} usable again")
+
     def on_scan(self, msg: Any, stamp_s: float) -> bool:
         """Take a LaserScan stamped ``stamp_s``; a bad one is refused, logged, and stops us."""
         try:
-            self._ranges = laserscan_to_ranges(msg, self.config.lidar)
+            ranges = laserscan_to_ranges(msg, self.config.lidar)
         except ScanError as exc:
             self._ranges = None
-            self.log(f"refused scan: {exc}; stopping")
-            return False
-        self._scan_stamp = stamp_s
+            return self._refuse("scan", str(exc))
+        self._ranges, self._scan_stamp = ranges, stamp_s
+        self._accept("scan")
         return True
 
     def on_imu(self, msg: Any, stamp_s: float) -> bool:
-        """Take a heading from a ``sensor_msgs/Imu`` orientation."""
+        """Take a heading from a ``sensor_msgs/Imu`` orientation; a bad one stops us."""
         try:
-            return self.on_bearing(imu_bearing_deg(msg), stamp_s)
+            bearing = imu_bearing_deg(msg)
         except ValueError as exc:
-            self.log(f"refused heading: {exc}")
-            return False
+            self._bearing = None
+            return self._refuse("heading", str(exc))
+        return self.on_bearing(bearing, stamp_s)
 
     def on_bearing(self, bearing_deg: float, stamp_s: float) -> bool:
         """Take a compass bearing, degrees clockwise from north."""
         if not math.isfinite(bearing_deg):
-            self.log(f"refused heading: bearing {bearing_deg} is not finite")
-            return False
+            self._bearing = None
+            return self._refuse("heading", f"bearing {bearing_deg} is not finite")
         self._bearing, self._heading_stamp = bearing_deg % 360.0, stamp_s
+        self._accept("heading")
         return True
 
     def on_position(self, x: float, y: float, stamp_s: float) -> None:
@@ -156,7 +172,9 @@ class Navigator:
             return self._halt("stale", "no usable scan", now_s)
         if now_s - self._scan_stamp > cfg.max_age_s:
             return self._halt("stale", f"scan older than {cfg.max_age_s} s", now_s)
-        if self._bearing is None or now_s - self._heading_stamp > cfg.max_age_s:
+        if self._bearing is None:
+            return self._halt("stale", "no usable heading", now_s)
+        if now_s - self._heading_stamp > cfg.max_age_s:
             return self._halt("stale", f"no heading newer than {cfg.max_age_s} s", now_s)
         if self.state == "driving":
             if now_s < self._motion_end:
@@ -167,6 +185,7 @@ class Navigator:
             return STOP
         decision = self.controller.decide(self._ranges, self._bearing, self.goal_bearing_deg())
         self.last_decision = Decision.parse(decision)
+        self.decisions += 1
         linear, angular = cfg.robot.velocity(self.last_decision)
         self._command = Twist(linear, angular)
         self._motion_end = now_s + cfg.robot.decision_period_s

@@ -1,105 +1,128 @@
 """``selfnav-ros``: the thin rclpy node around :class:`selfnav.ros.navigator.Navigator`.
 
 Subscribes ``scan`` (sensor_msgs/LaserScan), ``imu`` (sensor_msgs/Imu) or
-``compass`` (std_msgs/Float64, degrees clockwise from north), optionally
-``position`` (geometry_msgs/PointStamped) for a goal point; publishes
-``cmd_vel`` (geometry_msgs/Twist) at ``rate_hz``. rclpy comes from the user's
-ROS 2 install (source its setup script first); nothing else imports this module.
+``compass`` (std_msgs/Float64, degrees clockwise from north), and ``position``
+(geometry_msgs/PointStamped) for a goal point, all with the sensor-data QoS
+profile, so reliable and best-effort publishers are both heard; publishes
+``cmd_vel`` (geometry_msgs/Twist, reliable) at ``rate_hz`` and as soon as a fresh
+scan allows a decision.
 
     selfnav-ros --ros-args -p controller:=model.onnx -p goal_bearing_deg:=0.0
 
-``controller`` is anything ``selfnav.load_controller`` takes (default ``greedy``); an
-exported ``.onnx`` model needs only numpy and onnxruntime on the robot.
+Parameters are in :data:`selfnav.ros.params.NAVIGATOR_PARAMS`; a bad one is one
+logged error and exit status 2. SIGINT or SIGTERM publishes a zero Twist, then
+exits 0. ``--log-level debug`` logs each decision's latency (scan received to
+cmd_vel published).
 """
 
 from __future__ import annotations
 
 import sys
+import time
 from typing import Any
 
+from selfnav.ros.graph import INSTALL_HINT, have_rclpy, run_node, sensor_qos, stamp_s
+from selfnav.ros.navigator import Navigator, NavigatorConfig, Twist
+from selfnav.ros.params import NAVIGATOR_PARAMS, all_or_none
 
-def _stamp_s(msg: Any, fallback: float) -> float:
-    stamp = getattr(getattr(msg, "header", None), "stamp", None)
-    if stamp is None or (stamp.sec == 0 and stamp.nanosec == 0):
-        return fallback
-    return stamp.sec + stamp.nanosec * 1e-9
+NODE_NAME = "selfnav"
 
 
-def main(argv: list[str] | None = None) -> int:  # pragma: no cover - needs a ROS 2 install
-    try:
-        import rclpy
-        from geometry_msgs.msg import PointStamped, Twist
-        from rclpy.node import Node
-        from sensor_msgs.msg import Imu, LaserScan
-        from std_msgs.msg import Float64
-    except ImportError:
-        print(
-            "selfnav-ros needs ROS 2's rclpy: source your ROS 2 setup (e.g. "
-            "/opt/ros/humble/setup.bash) in this shell first",
-            file=sys.stderr,
-        )
-        return 2
+def navigator_config(values: dict[str, Any]) -> NavigatorConfig:
+    """The navigator's settings from checked parameter values."""
+    goal = all_or_none(values, "goal_x", "goal_y")
+    return NavigatorConfig(
+        max_age_s=values["max_age_s"],
+        goal_bearing_deg=values["goal_bearing_deg"],
+        goal_point=None if goal is None else (float(goal[0]), float(goal[1])),
+        goal_tolerance_m=values["goal_tolerance_m"],
+    )
 
-    from selfnav.controllers.registry import load_controller
-    from selfnav.ros.navigator import Navigator, NavigatorConfig
 
-    class SelfnavNode(Node):  # type: ignore[misc]
+def make_node() -> Any:
+    """The rclpy node (built here so that importing this module needs no ROS)."""
+    from geometry_msgs.msg import PointStamped
+    from geometry_msgs.msg import Twist as TwistMsg
+    from rclpy.duration import Duration
+    from rclpy.node import Node
+    from sensor_msgs.msg import Imu, LaserScan
+    from std_msgs.msg import Float64
+
+    from selfnav.ros.graph import declare
+
+    class NavigatorNode(Node):  # type: ignore[misc]
         def __init__(self) -> None:
-            super().__init__("selfnav")
-            p = self.declare_parameter
-            controller_name = p("controller", "greedy").value
-            goal_x, goal_y = p("goal_x", float("nan")).value, p("goal_y", float("nan")).value
-            goal = None if goal_x != goal_x or goal_y != goal_y else (goal_x, goal_y)
-            config = NavigatorConfig(
-                max_age_s=p("max_age_s", 0.5).value,
-                goal_bearing_deg=p("goal_bearing_deg", 0.0).value,
-                goal_point=goal,
-                goal_tolerance_m=p("goal_tolerance_m", 0.5).value,
-            )
-            controller = load_controller(controller_name)
+            super().__init__(NODE_NAME)
+            values = declare(self, NAVIGATOR_PARAMS)
+            config = navigator_config(values)
+            from selfnav import load_controller
+
+            controller = load_controller(values["controller"])
             self.nav = Navigator(controller, config, log=self.get_logger().info)
-            self.pub = self.create_publisher(Twist, "cmd_vel", 10)
-            self.create_subscription(LaserScan, "scan", self._scan, 10)
-            if p("heading_source", "imu").value == "imu":
-                self.create_subscription(Imu, "imu", self._imu, 10)
+            self.pub = self.create_publisher(TwistMsg, "cmd_vel", 10)
+            qos = sensor_qos()
+            self.create_subscription(LaserScan, "scan", self._scan, qos)
+            if values["heading_source"] == "imu":
+                self.create_subscription(Imu, "imu", self._imu, qos)
             else:
-                self.create_subscription(Float64, "compass", self._compass, 10)
-            self.create_subscription(PointStamped, "position", self._position, 10)
-            self.create_timer(1.0 / p("rate_hz", 20.0).value, self._tick)
+                self.create_subscription(Float64, "compass", self._compass, qos)
+            self.create_subscription(PointStamped, "position", self._position, qos)
+            self.create_timer(1.0 / values["rate_hz"], self._tick)
+            self.get_logger().info(
+                f"driving with {values['controller']} on bearing {config.goal_bearing_deg} deg"
+                + ("" if config.goal_point is None else f" to the point {config.goal_point}")
+            )
 
         def _now(self) -> float:
             return self.get_clock().now().nanoseconds * 1e-9
 
+        def _publish(self, cmd: Twist) -> None:
+            out = TwistMsg()
+            out.linear.x, out.angular.z = cmd.linear_x, cmd.angular_z
+            self.pub.publish(out)
+
         def _scan(self, msg: Any) -> None:
-            self.nav.on_scan(msg, _stamp_s(msg, self._now()))
+            received = time.perf_counter()
+            self.nav.on_scan(msg, stamp_s(msg, self._now()))
+            if self.nav.state == "driving":
+                return
+            before = self.nav.decisions
+            self._publish(self.nav.tick(self._now()))  # decide now, not at the next tick
+            if self.nav.decisions > before and self.nav.last_decision is not None:
+                latency_ms = (time.perf_counter() - received) * 1e3
+                self.get_logger().debug(
+                    f"decision {self.nav.last_decision.name}: {latency_ms:.3f} ms "
+                    "from scan received to cmd_vel published"
+                )
 
         def _imu(self, msg: Any) -> None:
-            self.nav.on_imu(msg, _stamp_s(msg, self._now()))
+            self.nav.on_imu(msg, stamp_s(msg, self._now()))
 
         def _compass(self, msg: Any) -> None:
             self.nav.on_bearing(float(msg.data), self._now())
 
         def _position(self, msg: Any) -> None:
-            self.nav.on_position(msg.point.x, msg.point.y, _stamp_s(msg, self._now()))
+            self.nav.on_position(msg.point.x, msg.point.y, stamp_s(msg, self._now()))
 
         def _tick(self) -> None:
-            cmd = self.nav.tick(self._now())
-            out = Twist()
-            out.linear.x, out.angular.z = cmd.linear_x, cmd.angular_z
-            self.pub.publish(out)
+            self._publish(self.nav.tick(self._now()))
 
-    rclpy.init(args=argv)
-    node = SelfnavNode()
-    try:
-        rclpy.spin(node)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        node.pub.publish(Twist())  # leave the robot stopped
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+        def on_shutdown(self) -> None:
+            """Leave the robot stopped: a zero Twist, delivered before the context goes."""
+            self._publish(Twist())
+            self.pub.wait_for_all_acked(Duration(seconds=1.0))
+            self.get_logger().info("shutting down: published a zero Twist on cmd_vel")
+
+    return NavigatorNode()
 
 
-if __name__ == "__main__":  # pragma: no cover
+def main(argv: list[str] | None = None) -> int:
+    """``selfnav-ros [--ros-args ...]``."""
+    if not have_rclpy():
+        print(f"selfnav-ros {INSTALL_HINT}", file=sys.stderr)
+        return 2
+    return run_node(NODE_NAME, make_node, argv)
+
+
+if __name__ == "__main__":
     sys.exit(main())

@@ -1,0 +1,140 @@
+"""The simulated robot as a velocity-driven base: no ROS here.
+
+A real base holds the last ``cmd_vel`` until a newer one comes or it grows too
+old, and stops on its bumper. :class:`VelocityBase` does the same with the
+simulator's robot: between two events (a command, a sensor reading) the
+velocity is constant, so the motion is one exact arc, checked for contact with
+the simulator's own swept-bumper test. A decision's Twist held for its period
+therefore ends where ``Simulator.step`` ends, to rounding.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from selfnav.collision import sweep_many
+from selfnav.compass import read_bearing_deg
+from selfnav.frames import Pose
+from selfnav.simulator import Simulator
+
+
+@dataclass(frozen=True)
+class BaseState:
+    """What the base reports: its pose, what it is doing, and what it has hit.
+
+    Attributes:
+        time_s: simulated time of this state.
+        pose: the true pose (odometry without drift).
+        linear, angular: the velocity being driven now, m/s and rad/s.
+        in_contact: the bumper is pressed: the last motion stopped at a contact.
+        contacts: bumper contacts since the start.
+        distance_m: path length driven since the start.
+    """
+
+    time_s: float
+    pose: Pose
+    linear: float
+    angular: float
+    in_contact: bool
+    contacts: int
+    distance_m: float
+
+
+class VelocityBase:
+    """Integrates whatever velocities arrive, exactly, with the swept-bumper check.
+
+    Args:
+        sim: the simulator whose world, robot, lidar and compass this base uses; its
+            pose is the start pose.
+        cmd_timeout_s: a command older than this stops the robot.
+        time_s: the simulated time now.
+    """
+
+    def __init__(self, sim: Simulator, cmd_timeout_s: float = 0.5, time_s: float = 0.0) -> None:
+        if not cmd_timeout_s > 0:
+            raise ValueError(f"cmd_timeout_s must be > 0, got {cmd_timeout_s}")
+        self.sim = sim
+        self.cmd_timeout_s = cmd_timeout_s
+        self._bumper = sim.robot.bumper_array()
+        self._time = time_s
+        self._pose = sim.pose
+        self._linear = self._angular = 0.0
+        self._command_until = -math.inf
+        self._in_contact = False
+        self._contacts = 0
+        self._distance = 0.0
+
+    @property
+    def state(self) -> BaseState:
+        moving = self._time < self._command_until
+        return BaseState(
+            self._time,
+            self._pose,
+            self._linear if moving else 0.0,
+            self._angular if moving else 0.0,
+            self._in_contact,
+            self._contacts,
+            self._distance,
+        )
+
+    def command(self, linear: float, angular: float, time_s: float) -> None:
+        """A ``cmd_vel`` arriving at ``time_s``: drive it from then on (until the timeout)."""
+        if not (math.isfinite(linear) and math.isfinite(angular)):
+            raise ValueError(f"cmd_vel ({linear}, {angular}) is not finite")
+        self.advance(time_s)
+        self._linear, self._angular = float(linear), float(angular)
+        stop = linear == 0.0 and angular == 0.0
+        self._command_until = -math.inf if stop else time_s + self.cmd_timeout_s
+
+    def advance(self, time_s: float) -> BaseState:
+        """Drive until ``time_s``: the held command up to its timeout, then stand still."""
+        if time_s > self._time:
+            driven_until = min(time_s, self._command_until)
+            if driven_until > self._time:
+                self._drive(driven_until - self._time)
+            self._time = time_s
+        return self.state
+
+    def _drive(self, dt: float) -> None:
+        linear, turn = self._linear * dt, self._angular * dt
+        x, y, yaw = self._pose.x, self._pose.y, self._pose.yaw
+        backwards = linear < 0.0
+        if backwards:  # reversing along an arc = driving forwards facing the other way
+            yaw, linear = yaw + math.pi, -linear
+        o = self.sim.world.obstacles
+        ends, hit, travelled = sweep_many(
+            np.array([[x, y, yaw]]),
+            np.array([[linear, turn]]),
+            self._bumper,
+            o.polygons,
+            o.centres,
+            o.radii,
+        )
+        ex, ey, eyaw = ends[0]
+        if backwards:
+            eyaw = math.pi - (math.pi - (eyaw - math.pi)) % (2.0 * math.pi)
+        self._pose = Pose(float(ex), float(ey), float(eyaw))
+        self._distance += float(travelled[0])
+        if hit[0]:
+            self._contacts += 0 if self._in_contact else 1
+            self._in_contact = True
+            self._command_until = -math.inf  # the bumper stops the base
+        else:
+            self._in_contact = False
+
+    # -- sensing, through the simulator's lidar and compass ----------------------
+    def scan(self, yaw_offset: float = 0.0) -> np.ndarray:
+        """A scan from the current pose, the lidar turned by ``yaw_offset`` (rad)."""
+        p = self._pose
+        return self.sim.lidar.scan(p.x, p.y, p.yaw + yaw_offset, self.sim.rng)
+
+    def bearing_deg(self) -> float:
+        """A compass reading (with the simulator's compass noise)."""
+        return read_bearing_deg(self._pose.yaw, self.sim.compass, self.sim.rng)
+
+    def at_goal(self) -> bool:
+        """Whether the robot is at the goal end of the arena."""
+        return self.sim.at_goal(self._pose)

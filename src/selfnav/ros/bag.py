@@ -28,6 +28,8 @@ from selfnav.ros.laserscan import ScanError, ScanGeometry, laserscan_to_ranges, 
 
 Storage = Literal["mcap", "sqlite3"]
 SCAN_TOPIC, IMU_TOPIC, POSE_TOPIC = "/scan", "/imu", "/pose"
+#: Where a bag recorded from a live robot has its pose (nav_msgs/Odometry).
+ODOM_TOPIC = "/odom"
 CMD_TOPIC, DECISION_TOPIC = "/cmd_vel", "/selfnav/decision"
 #: Time the robot stands still to scan between two moves, seconds (a URG scan: 0.1 s).
 SCAN_PAUSE_S = 0.2
@@ -140,6 +142,9 @@ def read_driven(
 ) -> list[DrivenDecision]:
     """Each start of a driven move in a bag, with the latest scan and heading before it.
 
+    Poses come from ``pose_topic`` (geometry_msgs/PoseStamped or nav_msgs/Odometry);
+    a bag without it but with ``/odom`` (``selfnav-ros-record``'s) uses ``/odom``.
+
     Raises:
         BagError: the bag lacks a needed topic, or its scans change geometry.
     """
@@ -160,6 +165,8 @@ def read_driven(
         missing = [name for name in (scan_topic, imu_topic, cmd_topic) if name not in topics]
         if missing:
             raise BagError(f"{bag}: missing topic(s) {missing}; it has {sorted(topics)}")
+        if pose_topic not in topics and ODOM_TOPIC in topics:
+            pose_topic = ODOM_TOPIC
         wanted = [
             c
             for c in reader.connections
@@ -185,9 +192,13 @@ def read_driven(
                 except ScanError as exc:
                     raise BagError(f"{bag}: bad LaserScan at t={t_ns} ns: {exc}") from None
             elif conn.topic == imu_topic:
-                bearing = imu_bearing_deg(msg)
+                try:
+                    bearing = imu_bearing_deg(msg)
+                except ValueError as exc:
+                    raise BagError(f"{bag}: bad Imu at t={t_ns} ns: {exc}") from None
             elif conn.topic == pose_topic:
-                p, q = msg.pose.position, msg.pose.orientation
+                pose_msg = msg.pose.pose if conn.msgtype == "nav_msgs/msg/Odometry" else msg.pose
+                p, q = pose_msg.position, pose_msg.orientation
                 pose = (float(p.x), float(p.y), quaternion_yaw(q.x, q.y, q.z, q.w))
             else:
                 decision = classify_twist(float(msg.linear.x), float(msg.angular.z), robot)

@@ -155,3 +155,9 @@ SIM_PARAMS: tuple[Param, ...] = (
     Param("lidar_dropout", 0.0, float, "chance that a beam reads NaN", probability),
     Param("compass_noise_deg", 0.0, float, "1-sigma heading noise, deg", non_negative),
 )
+
+#: ``selfnav-ros-record``, the bag recorder.
+RECORDER_PARAMS: tuple[Param, ...] = (
+    Param("out", "", str, "bag directory to create (must not exist)"),
+    Param("storage", "mcap", str, "rosbag2 storage: mcap or sqlite3", one_of("mcap", "sqlite3")),
+)

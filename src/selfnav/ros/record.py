@@ -1,0 +1,100 @@
+"""``selfnav-ros-record``: record a live run as a rosbag2 that ``selfnav bag import`` reads.
+
+Subscribes ``scan``, ``imu``, ``cmd_vel`` and ``odom`` (the sensor-data QoS profile,
+so any publisher is heard) and writes each message as it arrived, serialized as on
+the wire, with the node clock's receive time (simulated time under
+``use_sim_time``). ``selfnav bag import BAG --out DATA`` then turns the driven moves
+into records, closing the loop from a ROS robot back to training data.
+
+    selfnav-ros-record --ros-args -p out:=run.bag -p use_sim_time:=true
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Any
+
+from selfnav.ros.graph import INSTALL_HINT, have_rclpy, run_node, sensor_qos
+from selfnav.ros.params import RECORDER_PARAMS, ParameterError
+
+NODE_NAME = "selfnav_record"
+#: Recorded topics and their types (relative names, resolved in the node's namespace).
+TOPICS = {
+    "scan": "sensor_msgs/msg/LaserScan",
+    "imu": "sensor_msgs/msg/Imu",
+    "cmd_vel": "geometry_msgs/msg/Twist",
+    "odom": "nav_msgs/msg/Odometry",
+}
+
+
+def open_writer(out: str, storage: str) -> Any:
+    """An open rosbags writer for a new bag directory ``out``."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    if not out:
+        raise ParameterError("parameter out must name the bag directory to create")
+    if Path(out).exists():
+        raise ParameterError(f"parameter out: {out} exists already; choose a new bag directory")
+    plugin = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}[storage]
+    writer = Writer(Path(out), version=9, storage_plugin=plugin)
+    writer.open()
+    return writer
+
+
+def make_node() -> Any:
+    """The rclpy node (built here so that importing this module needs no ROS)."""
+    from geometry_msgs.msg import Twist
+    from nav_msgs.msg import Odometry
+    from rclpy.node import Node
+    from sensor_msgs.msg import Imu, LaserScan
+
+    from selfnav.ros import messages
+    from selfnav.ros.graph import declare
+
+    classes = {"scan": LaserScan, "imu": Imu, "cmd_vel": Twist, "odom": Odometry}
+
+    class RecorderNode(Node):  # type: ignore[misc]
+        def __init__(self) -> None:
+            super().__init__(NODE_NAME)
+            values = declare(self, RECORDER_PARAMS)
+            self.out = values["out"]
+            self.writer = open_writer(self.out, values["storage"])
+            self.count = 0
+            self._last_ns = 0
+            qos = sensor_qos()
+            for topic, msgtype in TOPICS.items():
+                name = self.resolve_topic_name(topic)
+                conn = self.writer.add_connection(name, msgtype, typestore=messages.typestore())
+                self.create_subscription(
+                    classes[topic], topic, self._writer_for(conn), qos, raw=True
+                )
+            self.get_logger().info(f"recording {', '.join(TOPICS)} into {self.out}")
+
+        def _writer_for(self, conn: Any) -> Any:
+            def write(raw: bytes) -> None:
+                # strictly increasing, so that equal clock readings keep arrival order
+                now = max(self.get_clock().now().nanoseconds, self._last_ns + 1)
+                self._last_ns = now
+                self.writer.write(conn, now, raw)
+                self.count += 1
+
+            return write
+
+        def on_shutdown(self) -> None:
+            self.writer.close()
+            self.get_logger().info(f"wrote {self.out}: {self.count} messages")
+
+    return RecorderNode()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``selfnav-ros-record --ros-args -p out:=BAG``."""
+    if not have_rclpy():
+        print(f"selfnav-ros-record {INSTALL_HINT}", file=sys.stderr)
+        return 2
+    return run_node(NODE_NAME, make_node, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

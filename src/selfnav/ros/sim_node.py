@@ -1,0 +1,232 @@
+"""``selfnav-ros-sim``: the simulated robot as a ROS 2 node, so anything that speaks ROS
+can drive it.
+
+Publishes ``scan`` (sensor_msgs/LaserScan, REP 117, frame ``laser``), ``imu``
+(sensor_msgs/Imu, yaw per REP 103, frame ``base_link``), ``odom`` (nav_msgs/Odometry,
+``odom`` -> ``base_link``; the odom frame is the world frame, drift-free), ``bumper``
+(std_msgs/Bool, true while the bumper is pressed) and ``/clock``; subscribes
+``cmd_vel`` (geometry_msgs/Twist). Whatever velocities arrive are integrated exactly
+(:class:`selfnav.ros.base.VelocityBase`), a command older than ``cmd_timeout_s``
+stops the robot, and the bumper stops it at the first contact.
+
+Simulated time runs ``real_time_factor`` times as fast as the wall clock; nodes
+started with ``use_sim_time:=true`` follow it through ``/clock``, so a run can go
+faster than real time. Parameters: :data:`selfnav.ros.params.SIM_PARAMS`.
+
+    selfnav-ros-sim --ros-args -p world:=arena.json -p scan_layout:=urg
+"""
+
+from __future__ import annotations
+
+import array
+import math
+import sys
+import time
+from typing import Any
+
+import numpy as np
+
+from selfnav.compass import CompassConfig
+from selfnav.frames import Pose, bearing_to_yaw
+from selfnav.lidar import LidarConfig
+from selfnav.ros.base import BaseState, VelocityBase
+from selfnav.ros.graph import INSTALL_HINT, have_rclpy, run_node, time_msg
+from selfnav.ros.heading import yaw_quaternion
+from selfnav.ros.laserscan import LAYOUTS, ScanLayout
+from selfnav.ros.params import SIM_PARAMS, ParameterError, all_or_none
+from selfnav.simulator import Simulator
+from selfnav.world import World
+
+NODE_NAME = "selfnav_sim"
+#: Frames: the world frame (ENU), the robot, and its lidar (at the robot's centre).
+ODOM_FRAME, BASE_FRAME, LASER_FRAME = "odom", "base_link", "laser"
+
+
+def base_from_params(values: dict[str, Any]) -> tuple[VelocityBase, ScanLayout]:
+    """The simulated base and its scan layout from checked parameter values.
+
+    Raises:
+        ParameterError: an unreadable world, a start pose that is not free, or both a
+            start pose and ``random_start``.
+    """
+    try:
+        world = (
+            World.load(values["world"])
+            if values["world"]
+            else World.generate(seed=values["world_seed"])
+        )
+    except (OSError, ValueError) as exc:
+        raise ParameterError(f"parameter world: {exc}") from None
+    layout = LAYOUTS[values["scan_layout"]]
+    lidar = layout.lidar(
+        LidarConfig(noise=values["lidar_noise"], dropout_prob=values["lidar_dropout"])
+    )
+    sim = Simulator(
+        world,
+        seed=values["seed"],
+        lidar=lidar,
+        compass=CompassConfig(values["compass_noise_deg"]),
+        goal_bearing_deg=values["goal_bearing_deg"],
+    )
+    start = all_or_none(values, "start_x", "start_y", "start_yaw")
+    if start is not None and values["random_start"]:
+        raise ParameterError("parameters start_x/y/yaw and random_start exclude each other")
+    try:
+        if start is not None:
+            sim.reset(Pose(*start))
+        elif values["random_start"]:
+            sim.reset()
+    except ValueError as exc:
+        raise ParameterError(f"start pose: {exc}") from None
+    return VelocityBase(sim, values["cmd_timeout_s"]), layout
+
+
+class SimClock:
+    """Simulated time: ``real_time_factor`` seconds per wall-clock second from the start."""
+
+    def __init__(self, real_time_factor: float) -> None:
+        self.factor = real_time_factor
+        self._wall0 = time.monotonic()
+
+    def now(self) -> float:
+        return (time.monotonic() - self._wall0) * self.factor
+
+
+def make_node() -> Any:
+    """The rclpy node (built here so that importing this module needs no ROS)."""
+    from geometry_msgs.msg import Twist
+    from nav_msgs.msg import Odometry
+    from rclpy.node import Node
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import Imu, LaserScan
+    from std_msgs.msg import Bool
+
+    from selfnav.ros.graph import declare
+
+    class SimNode(Node):  # type: ignore[misc]
+        def __init__(self) -> None:
+            super().__init__(NODE_NAME)
+            values = declare(self, SIM_PARAMS)
+            self.base, self.layout = base_from_params(values)
+            self.clock = SimClock(values["real_time_factor"])
+            self.scan_time = 1.0 / values["scan_rate_hz"]
+            self.compass_sigma = math.radians(values["compass_noise_deg"])
+            self.pub_scan = self.create_publisher(LaserScan, "scan", 10)
+            self.pub_imu = self.create_publisher(Imu, "imu", 10)
+            self.pub_odom = self.create_publisher(Odometry, "odom", 10)
+            self.pub_bumper = self.create_publisher(Bool, "bumper", 10)
+            self.pub_clock = self.create_publisher(Clock, "/clock", 10)
+            self.create_subscription(Twist, "cmd_vel", self._cmd_vel, 10)
+            factor = values["real_time_factor"]
+            for rate, callback in (
+                (values["clock_rate_hz"], self._publish_clock),
+                (values["scan_rate_hz"], self._publish_scan),
+                (values["imu_rate_hz"], self._publish_imu),
+                (values["odom_rate_hz"], self._publish_odom),
+            ):
+                self.create_timer(1.0 / (rate * factor), callback)
+            self._contacts = 0
+            self._arrived = False
+            p = self.base.state.pose
+            self.get_logger().info(
+                f"robot at ({p.x:.3f}, {p.y:.3f}, yaw {p.yaw:.3f}) in a "
+                f"{self.base.sim.world.width:g} x {self.base.sim.world.length:g} m world; "
+                f"{self.layout.beams}-beam scans; {factor:g}x real time"
+            )
+
+        # -- state -------------------------------------------------------------
+        def _advance(self) -> BaseState:
+            state = self.base.advance(self.clock.now())
+            if state.contacts > self._contacts:
+                self._contacts = state.contacts
+                self.get_logger().warning(
+                    f"bumper contact at ({state.pose.x:.3f}, {state.pose.y:.3f}), "
+                    f"t={state.time_s:.2f} s; stopped"
+                )
+                self._publish_bumper(state)
+            if not self._arrived and self.base.at_goal():
+                self._arrived = True
+                self.get_logger().info(
+                    f"reached the goal end at t={state.time_s:.2f} s after "
+                    f"{state.distance_m:.2f} m, {state.contacts} contacts"
+                )
+            return state
+
+        def _cmd_vel(self, msg: Any) -> None:
+            try:
+                self.base.command(msg.linear.x, msg.angular.z, self.clock.now())
+            except ValueError as exc:
+                self.base.command(0.0, 0.0, self.clock.now())
+                self.get_logger().warning(f"refused cmd_vel: {exc}; stopping")
+            self._advance()
+
+        # -- outputs -----------------------------------------------------------
+        def _publish_clock(self) -> None:
+            self.pub_clock.publish(Clock(clock=time_msg(self.clock.now())))
+
+        def _header(self, msg: Any, state: BaseState, frame: str) -> None:
+            msg.header.stamp = time_msg(state.time_s)
+            msg.header.frame_id = frame
+
+        def _publish_scan(self) -> None:
+            state = self._advance()
+            ranges = self.base.scan(self.layout.centre)
+            cfg = self.base.sim.lidar.config
+            msg = LaserScan()
+            self._header(msg, state, LASER_FRAME)
+            msg.angle_min = self.layout.angle_min
+            msg.angle_max = self.layout.angle_max
+            msg.angle_increment = self.layout.angle_increment
+            msg.scan_time = self.scan_time
+            msg.range_min, msg.range_max = cfg.min_range_m, cfg.max_range_m
+            msg.ranges = array.array("f", ranges.astype(np.float32).tobytes())
+            self.pub_scan.publish(msg)
+
+        def _publish_imu(self) -> None:
+            state = self._advance()
+            msg = Imu()
+            self._header(msg, state, BASE_FRAME)
+            q = msg.orientation
+            q.x, q.y, q.z, q.w = yaw_quaternion(bearing_to_yaw(self.base.bearing_deg()))
+            variance = max(self.compass_sigma**2, 1e-6)
+            msg.orientation_covariance = [1e-6, 0.0, 0.0, 0.0, 1e-6, 0.0, 0.0, 0.0, variance]
+            msg.angular_velocity.z = state.angular
+            msg.linear_acceleration_covariance[0] = -1.0  # not measured
+            self.pub_imu.publish(msg)
+
+        def _publish_odom(self) -> None:
+            state = self._advance()
+            msg = Odometry()
+            self._header(msg, state, ODOM_FRAME)
+            msg.child_frame_id = BASE_FRAME
+            pose = msg.pose.pose
+            pose.position.x, pose.position.y = state.pose.x, state.pose.y
+            o = pose.orientation
+            o.x, o.y, o.z, o.w = yaw_quaternion(state.pose.yaw)
+            msg.twist.twist.linear.x, msg.twist.twist.angular.z = state.linear, state.angular
+            self.pub_odom.publish(msg)
+            self._publish_bumper(state)
+
+        def _publish_bumper(self, state: BaseState) -> None:
+            self.pub_bumper.publish(Bool(data=state.in_contact))
+
+        def on_shutdown(self) -> None:
+            state = self._advance()
+            self.get_logger().info(
+                f"stopping after {state.time_s:.1f} s simulated: {state.distance_m:.2f} m "
+                f"driven, {state.contacts} contacts"
+            )
+
+    return SimNode()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``selfnav-ros-sim [--ros-args ...]``."""
+    if not have_rclpy():
+        print(f"selfnav-ros-sim {INSTALL_HINT}", file=sys.stderr)
+        return 2
+    return run_node(NODE_NAME, make_node, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -17,8 +17,12 @@ import numpy as np
 
 from selfnav.collision import sweep_many
 from selfnav.compass import read_bearing_deg
-from selfnav.frames import Pose
+from selfnav.frames import Pose, wrap_rad
+from selfnav.kinematics import Move, advance
 from selfnav.simulator import Simulator
+
+#: How far a pressed bumper may move before the swept test takes over, metres.
+AWAY_M = 1e-4
 
 
 @dataclass(frozen=True)
@@ -84,6 +88,7 @@ class VelocityBase:
         """A ``cmd_vel`` arriving at ``time_s``: drive it from then on (until the timeout)."""
         if not (math.isfinite(linear) and math.isfinite(angular)):
             raise ValueError(f"cmd_vel ({linear}, {angular}) is not finite")
+        time_s = max(time_s, self._time)  # a late message takes effect now
         self.advance(time_s)
         self._linear, self._angular = float(linear), float(angular)
         stop = linear == 0.0 and angular == 0.0
@@ -100,30 +105,44 @@ class VelocityBase:
 
     def _drive(self, dt: float) -> None:
         linear, turn = self._linear * dt, self._angular * dt
-        x, y, yaw = self._pose.x, self._pose.y, self._pose.yaw
+        start = self._pose
         backwards = linear < 0.0
         if backwards:  # reversing along an arc = driving forwards facing the other way
-            yaw, linear = yaw + math.pi, -linear
+            start, linear = Pose(start.x, start.y, start.yaw + math.pi), -linear
+        if linear == 0.0 and self.sim.robot.bumper == "circle":
+            end, hit, travelled = advance(start, Move(0.0, turn)), False, 0.0  # sweeps nothing
+        else:
+            end, hit, travelled = self._sweep(start, linear, turn)
+            if hit and travelled == 0.0 and self._in_contact:
+                # a pressed bumper stops motion into the obstacle, not away from it
+                f = min(1.0, AWAY_M / max(linear, abs(turn) * self.sim.robot.bumper_extent_m))
+                nudged = advance(start, Move(linear, turn), f)
+                if self.sim.fits(nudged):
+                    end, hit, travelled = self._sweep(nudged, linear * (1 - f), turn * (1 - f))
+                    travelled += linear * f
+        if backwards:
+            end = Pose(end.x, end.y, wrap_rad(end.yaw - math.pi))
+        self._pose = end
+        self._distance += travelled
+        if hit:
+            self._contacts += 0 if self._in_contact else 1
+            self._in_contact = True
+            self._command_until = -math.inf  # the bumper stops the base
+        else:
+            self._in_contact = False
+
+    def _sweep(self, start: Pose, linear: float, turn: float) -> tuple[Pose, bool, float]:
+        """The simulator's swept-bumper test along one forward arc."""
         o = self.sim.world.obstacles
         ends, hit, travelled = sweep_many(
-            np.array([[x, y, yaw]]),
+            start.as_array()[None],
             np.array([[linear, turn]]),
             self._bumper,
             o.polygons,
             o.centres,
             o.radii,
         )
-        ex, ey, eyaw = ends[0]
-        if backwards:
-            eyaw = math.pi - (math.pi - (eyaw - math.pi)) % (2.0 * math.pi)
-        self._pose = Pose(float(ex), float(ey), float(eyaw))
-        self._distance += float(travelled[0])
-        if hit[0]:
-            self._contacts += 0 if self._in_contact else 1
-            self._in_contact = True
-            self._command_until = -math.inf  # the bumper stops the base
-        else:
-            self._in_contact = False
+        return Pose.from_array(ends[0]), bool(hit[0]), float(travelled[0])
 
     # -- sensing, through the simulator's lidar and compass ----------------------
     def scan(self, yaw_offset: float = 0.0) -> np.ndarray:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 from synthetic_records import make_records
 
@@ -79,3 +80,32 @@ def test_bad_numbers_are_refused(tmp_path):
     with pytest.raises(SystemExit):
         main(["evaluate", "vfh", "--out", str(tmp_path), "--decisions", "0"])
     assert main(["evaluate", "vfh", "--out", str(tmp_path), "--output-bias", "-1"]) == 2
+
+
+def test_initial_starts_layouts_and_standard_metrics():
+    e = evaluate("vfh", seeds=1, decisions=400, start="initial", layouts=["walls"])
+    report = e.report()
+    assert report["start"] == "initial"
+    run = e.runs[0].trajectory
+    first = run.starts[0]
+    # Every episode after a reset begins where the run began.
+    for i in np.flatnonzero(run.resets[:-1]):
+        np.testing.assert_array_equal(run.starts[i + 1], first)
+    assert report["unseen_worlds"]["worlds"][0]["layout"] == "walls"
+    for key in ("success_rate", "spl", "collisions_per_km"):
+        assert key in report and key in report["per_seed"][0]
+    assert "success" in e.table() and "walls" in e.table()
+
+
+def test_turned_world_puts_the_goal_east():
+    from selfnav.world import World
+    from selfnav.worldgen import turn_to_goal
+
+    w = World.generate(seed=0)
+    east = turn_to_goal(w, 90)
+    assert (east.width, east.length) == (w.length, w.width)
+    assert east.start_zones[0].x == pytest.approx(w.start_zones[0].y)
+    # Four quarter turns are the identity; other angles are refused.
+    assert turn_to_goal(turn_to_goal(east, 180), 90).world_id == w.world_id
+    with pytest.raises(ValueError, match="quarter turns"):
+        turn_to_goal(w, 45)

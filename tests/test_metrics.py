@@ -113,3 +113,27 @@ def test_empty_run_is_an_error():
     empty = Trajectory(*(np.empty((0, 3)),) * 2, *(np.empty(0),) * 5)
     with pytest.raises(ValueError, match="no decisions"):
         run_metrics(empty)
+
+
+def test_success_spl_and_collision_rates_count_finished_episodes():
+    # Episodes: 0..2 arrives, 3..4 collides, 5..9 unfinished (not counted).
+    run = _run([STRAIGHT] * 10, goal_at=[2], collide_at=[4])
+    m = run_metrics(run, shortest=lambda x, y: 0.9)
+    assert m.episodes == 2
+    assert m.success_rate == pytest.approx(0.5)
+    # The arrival drove 1.35 m where 0.9 m was the shortest; the collision scores 0.
+    assert m.spl == pytest.approx(0.5 * 0.9 / 1.35)
+    assert m.collisions_per_km == pytest.approx(1 / 4.5e-3)
+    assert m.decisions_per_collision == 10
+    # A planner longer than the drive caps the weight at 1; no planner, no SPL.
+    assert run_metrics(run, shortest=lambda x, y: 5.0).spl == pytest.approx(0.5)
+    assert run_metrics(run).spl is None
+
+
+def test_success_is_none_without_a_finished_episode_and_skipped_in_means():
+    open_run = run_metrics(_run([STRAIGHT] * 10))
+    assert open_run.success_rate is None and open_run.decisions_per_collision is None
+    done = run_metrics(_run([STRAIGHT] * 10, goal_at=[3]))
+    s = summarise([open_run, done])
+    assert s["success_rate"] == {"mean": 1.0, "std": 0.0}
+    assert s["success_pooled"] == 1.0 and s["episodes"] == 1

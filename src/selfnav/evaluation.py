@@ -6,7 +6,14 @@ collision or at the goal end. A run's seed seeds the simulator (resets, sensor
 noise) and, for seeded controllers such as ``random``, the controller; runs are
 independent, so they can go to worker processes and give the same numbers.
 Unseen worlds are the default arena generated with other seeds
-(``UNSEEN_WORLD_SEED + k``), never the training world's.
+(``UNSEEN_WORLD_SEED + k``), never the training world's, and one world of each
+other layout kind asked for (:data:`selfnav.worldgen.LAYOUTS`, seed
+``UNSEEN_WORLD_SEED``). With ``turn_worlds`` every generated world is turned so
+its far end lies along the goal bearing (a quarter turn for 90 degrees).
+
+Beside the paper's figures every run reports success, SPL (with shortest paths
+from :class:`selfnav.sim.shortest.ShortestPaths`, one per world and goal) and
+collisions per km (:mod:`selfnav.metrics`).
 """
 
 from __future__ import annotations
@@ -22,16 +29,30 @@ from typing import Any
 import numpy as np
 
 from selfnav.controllers.registry import NEEDS_SIM, SEEDED, load_controller
-from selfnav.metrics import HEADLINE, RunMetrics, run_metrics, summarise
-from selfnav.rollout import Trajectory, drive
+from selfnav.metrics import HEADLINE, STANDARD, RunMetrics, run_metrics, summarise
+from selfnav.rollout import START_MODES, Trajectory, drive
+from selfnav.sim.shortest import ShortestPaths
 from selfnav.simulator import Simulator
 from selfnav.world import World
+from selfnav.worldgen import generate_layout, turn_to_goal
 
 EVALUATION_FORMAT = "selfnav-evaluation/1"
 #: Unseen world k is ``World.generate(seed=UNSEEN_WORLD_SEED + k)``.
 UNSEEN_WORLD_SEED = 1000
 #: The paper's run length: 9,999 decisions, 10,000 positions.
 PAPER_DECISIONS = 9999
+#: Shortest-path fields already built in this process, by world id and goal bearing.
+_SHORTEST: dict[tuple[str, float, float], ShortestPaths] = {}
+
+
+def shortest_paths(world: World, bumper_radius_m: float, goal_bearing_deg: float) -> ShortestPaths:
+    """The (cached) shortest-path field of a world for SPL."""
+    key = (world.world_id, float(bumper_radius_m), float(goal_bearing_deg))
+    if key not in _SHORTEST:
+        if len(_SHORTEST) > 32:
+            _SHORTEST.clear()
+        _SHORTEST[key] = ShortestPaths(world, bumper_radius_m, goal_bearing_deg)
+    return _SHORTEST[key]
 
 
 @dataclass
@@ -53,6 +74,7 @@ def run_one(
     decisions: int = PAPER_DECISIONS,
     goal_bearing_deg: float = 0.0,
     progress: bool = False,
+    start: str = "random",
 ) -> RunResult:
     """One run of the protocol; builds its own simulator and controller."""
     sim = Simulator(world, seed=seed, goal_bearing_deg=goal_bearing_deg)
@@ -65,15 +87,23 @@ def run_one(
     ctrl = load_controller(controller, **opts)
     started = time.perf_counter()
     traj = drive(
-        sim, ctrl, decisions, progress=progress, desc=f"{Path(controller).name} seed {seed}"
+        sim,
+        ctrl,
+        decisions,
+        progress=progress,
+        desc=f"{Path(controller).name} seed {seed}",
+        start=start,
     )
     seconds = time.perf_counter() - started
-    return RunResult(world.world_id, seed, run_metrics(traj, goal_bearing_deg), traj, seconds)
+    planner = shortest_paths(world, sim.robot.bumper_extent_m, goal_bearing_deg)
+    metrics = run_metrics(traj, goal_bearing_deg, planner.length)
+    return RunResult(world.world_id, seed, metrics, traj, seconds)
 
 
 def _run_job(args: tuple) -> RunResult:
-    controller, options, world_dict, seed, decisions, goal = args
-    return run_one(controller, options, World.from_dict(world_dict), seed, decisions, goal)
+    controller, options, world_dict, seed, decisions, goal, start = args
+    world = World.from_dict(world_dict)
+    return run_one(controller, options, world, seed, decisions, goal, start=start)
 
 
 @dataclass
@@ -89,6 +119,8 @@ class Evaluation:
     runs: list[RunResult]
     unseen: list[tuple[World, list[RunResult]]] = field(default_factory=list)
     seconds: float = 0.0
+    start: str = "random"
+    layouts: list[str] = field(default_factory=list)
 
     def report(self) -> dict[str, Any]:
         """The figures as JSON: headline mean/std, totals, per-seed and unseen worlds."""
@@ -99,6 +131,7 @@ class Evaluation:
             "decisions": self.decisions,
             "seeds": self.seeds,
             "goal_bearing_deg": self.goal_bearing_deg,
+            "start": self.start,
             "world_id": self.world.world_id,
         }
         out.update(summarise([r.metrics for r in self.runs]))
@@ -110,31 +143,56 @@ class Evaluation:
                 "worlds": [
                     {
                         "world_id": w.world_id,
+                        "layout": kind,
                         **summarise([r.metrics for r in runs]),
                         "per_seed": [_per_run(r) for r in runs],
                     }
-                    for w, runs in self.unseen
+                    for (w, runs), kind in zip(self.unseen, self.unseen_kinds(), strict=True)
                 ],
             }
         out["seconds"] = round(self.seconds, 2)
         return out
 
+    def unseen_kinds(self) -> list[str]:
+        """The layout kind of each unseen world (``arena`` for the generated arenas)."""
+        arenas = len(self.unseen) - len(self.layouts)
+        return ["arena"] * arenas + list(self.layouts)
+
     def table(self) -> str:
-        """A text table: one line for the training world, one for unseen worlds."""
+        """A text table: the training world, all unseen worlds, then each layout kind."""
         rows = [("world", self.world.world_id, summarise([r.metrics for r in self.runs]))]
         if self.unseen:
             all_unseen = [r.metrics for _, runs in self.unseen for r in runs]
             rows.append(("unseen", f"{len(self.unseen)} worlds", summarise(all_unseen)))
+            kinds = self.unseen_kinds()
+            for kind in dict.fromkeys(kinds):
+                pairs = zip(self.unseen, kinds, strict=True)
+                runs = [r.metrics for (_, rs), k in pairs if k == kind for r in rs]
+                rows.append(("  " + kind, f"{kinds.count(kind)} worlds", summarise(runs)))
+        keys = HEADLINE + STANDARD
         head = (
-            f"{'':8} {'':16} {'direction':>16} {'north time':>16} {'collision avoid.':>18} "
-            f"{'arrivals':>9} {'resets':>7}"
+            f"{'':14} {'':16} {'direction':>15} {'north time':>15} {'collision avoid.':>16} "
+            f"{'success':>15} {'SPL':>15} {'coll./km':>9} {'arrivals':>9} {'collisions':>10}"
         )
-        lines = [f"{self.controller}: {len(self.seeds)} seeds x {self.decisions} decisions", head]
+        title = (
+            f"{self.controller}: {len(self.seeds)} seeds x {self.decisions} decisions, "
+            f"{self.start} starts"
+        )
+        lines = [title, head]
         for label, ident, s in rows:
-            cells = [f"{100 * s[k]['mean']:6.1f} +- {100 * s[k]['std']:4.1f} %" for k in HEADLINE]
+            cells = []
+            for k in keys:
+                m, sd = s[k]["mean"], s[k]["std"]
+                if k == "collisions_per_km":
+                    cells.append(f"{m:9.2f}")
+                elif m is None:  # no finished episode
+                    cells.append(f"{'-':>15}")
+                else:
+                    cells.append(f"{100 * m:6.2f} +- {100 * sd:4.1f}%")
             lines.append(
-                f"{label:8} {ident:16} {cells[0]:>16} {cells[1]:>16} {cells[2]:>18} "
-                f"{s['goal_arrivals']:>9} {s['resets']:>7}"
+                f"{label:14} {ident:16} {cells[0]:>15} {cells[1]:>15} {cells[2]:>16} "
+                f"{cells[3]:>15} {cells[4]:>15} {cells[5]:>9} {s['goal_arrivals']:>9} "
+                f"{s['collisions']:>10}"
             )
         return "\n".join(lines)
 
@@ -161,6 +219,9 @@ def evaluate(
     goal_bearing_deg: float = 0.0,
     workers: int = 1,
     progress: bool = False,
+    start: str = "random",
+    layouts: list[str] | tuple[str, ...] = (),
+    turn_worlds: bool = False,
 ) -> Evaluation:
     """Run the protocol for each seed on ``world`` (default arena) and on unseen worlds.
 
@@ -172,6 +233,11 @@ def evaluate(
         options: controller options (``output_bias=...`` for a model, ...).
         unseen_worlds: also run every seed on this many freshly generated worlds.
         workers: processes to spread runs over (1: in this process).
+        start: ``random`` (the paper's start zones) or ``initial`` (every episode
+            from the initial start, facing the goal).
+        layouts: also one unseen world of each of these layout kinds.
+        turn_worlds: turn every generated world so its far end lies along the goal
+            bearing (the given ``world`` too, when it was generated here).
     """
     if decisions <= 0:
         raise ValueError(f"decisions must be > 0, got {decisions}")
@@ -180,14 +246,23 @@ def evaluate(
         raise ValueError("need at least one seed")
     if unseen_worlds < 0:
         raise ValueError(f"unseen_worlds must be >= 0, got {unseen_worlds}")
+    if start not in START_MODES:
+        raise ValueError(f"start must be one of {', '.join(START_MODES)}, got {start!r}")
+    generated = world is None
     world = world or World.generate(seed=0)
     options = dict(options or {})
     # Fail fast, in this process, on a bad name, path or option.
     if controller.strip().lower() not in NEEDS_SIM:
         load_controller(controller, **options)
-    worlds = [world] + [World.generate(seed=UNSEEN_WORLD_SEED + k) for k in range(unseen_worlds)]
+    others = [World.generate(seed=UNSEEN_WORLD_SEED + k) for k in range(unseen_worlds)]
+    others += [generate_layout(kind, UNSEEN_WORLD_SEED) for kind in layouts]
+    if turn_worlds:
+        others = [turn_to_goal(w, goal_bearing_deg) for w in others]
+        if generated:
+            world = turn_to_goal(world, goal_bearing_deg)
+    worlds = [world, *others]
     jobs = [
-        (controller, options, w.to_dict(), s, decisions, goal_bearing_deg)
+        (controller, options, w.to_dict(), s, decisions, goal_bearing_deg, start)
         for w in worlds
         for s in seed_list
     ]
@@ -198,9 +273,9 @@ def evaluate(
     else:
         results = []
         for job in jobs:
-            c, o, _, s, d, g = job
+            c, o, _, s, d, g, st = job
             w = worlds[len(results) // len(seed_list)]
-            results.append(run_one(c, o, w, s, d, g, progress=progress))
+            results.append(run_one(c, o, w, s, d, g, progress=progress, start=st))
     k = len(seed_list)
     return Evaluation(
         controller=controller,
@@ -212,6 +287,8 @@ def evaluate(
         runs=results[:k],
         unseen=[(worlds[i], results[i * k : (i + 1) * k]) for i in range(1, len(worlds))],
         seconds=time.perf_counter() - started,
+        start=start,
+        layouts=list(layouts),
     )
 
 

@@ -9,13 +9,28 @@
   (sector N of the compass bearing read before the decision).
 * **collision avoidance**: ``G / (G + B)``, B the decisions that ended in a collision.
 
-Also goal arrivals, resets and decisions per arrival. Spreads over seeds are
-sample standard deviations (``ddof=1``; 0 for a single seed).
+Also goal arrivals, resets and decisions per arrival, and the field's standard
+figures beside the paper's (SPEC section 9), over **episodes** (the decisions
+between two resets; an episode ends at the goal end or at a collision, and the
+run's last, unfinished episode is not counted):
+
+* **success**: arrivals / (arrivals + collisions), the share of traverses finished;
+* **SPL** (Anderson et al. 2018): the mean over finished episodes of
+  ``S * l / max(p, l)``, ``S`` 1 for an arrival, ``p`` the path driven in the
+  episode and ``l`` the shortest collision-free path from its start to the goal
+  end (:class:`selfnav.sim.shortest.ShortestPaths`); only with a planner given;
+* **collisions per km** driven, and **decisions per collision**.
+
+Per-decision collision avoidance hides crashes (99.3 % is one every ~150 moves),
+so judge controllers by success first. Spreads over seeds are sample standard
+deviations (``ddof=1``; 0 for a single seed); figures a run cannot have (success
+with no finished episode) are ``None`` and left out of the mean.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -26,6 +41,8 @@ from selfnav.rollout import Trajectory
 
 #: The headline figures, in report order.
 HEADLINE = ("direction", "north_time", "collision_avoidance")
+#: The field's standard figures, reported beside the paper's.
+STANDARD = ("success_rate", "spl", "collisions_per_km")
 
 
 @dataclass(frozen=True)
@@ -42,13 +59,36 @@ class RunMetrics:
     decisions_per_arrival: float | None
     path_length_m: float
     goal_progress_m: float
+    episodes: int = 0
+    success_rate: float | None = None
+    spl: float | None = None
+    collisions_per_km: float = 0.0
+    decisions_per_collision: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
 
-def run_metrics(run: Trajectory, goal_bearing_deg: float = 0.0) -> RunMetrics:
-    """The SPEC section 9 figures of one trajectory."""
+def episode_bounds(run: Trajectory) -> list[tuple[int, int]]:
+    """``(first, last)`` decision indices of each finished episode (last one ends it)."""
+    ends = np.flatnonzero(run.resets)
+    firsts = np.concatenate([[0], ends[:-1] + 1]) if len(ends) else np.empty(0, np.int64)
+    return [(int(a), int(b)) for a, b in zip(firsts, ends, strict=True)]
+
+
+def run_metrics(
+    run: Trajectory,
+    goal_bearing_deg: float = 0.0,
+    shortest: Callable[[float, float], float] | None = None,
+) -> RunMetrics:
+    """The SPEC section 9 figures of one trajectory.
+
+    Args:
+        run: the trajectory.
+        goal_bearing_deg: the goal bearing it was driven towards.
+        shortest: the shortest path length (m) to the goal end from a point
+            (``ShortestPaths.length``); without it SPL is ``None``.
+    """
     n = len(run.decisions)
     if n == 0:
         raise ValueError("a run with no decisions has no metrics")
@@ -59,6 +99,18 @@ def run_metrics(run: Trajectory, goal_bearing_deg: float = 0.0) -> RunMetrics:
     offsets = np.abs(heading_offset_deg(run.bearings_deg, goal_bearing_deg))
     collisions = int(run.collided.sum())
     arrivals = int(run.reached_goal.sum())
+    episodes = episode_bounds(run)
+    spl = None
+    if shortest is not None and episodes:
+        weights = []
+        for a, b in episodes:
+            if not run.reached_goal[b]:
+                weights.append(0.0)
+                continue
+            best = shortest(float(run.starts[a, 0]), float(run.starts[a, 1]))
+            driven = float(run.path_length_m[a : b + 1].sum())
+            weights.append(best / max(driven, best) if math.isfinite(best) else 0.0)
+        spl = float(np.mean(weights))
     return RunMetrics(
         decisions=n,
         direction=progress / length if length > 0 else 0.0,
@@ -70,31 +122,41 @@ def run_metrics(run: Trajectory, goal_bearing_deg: float = 0.0) -> RunMetrics:
         decisions_per_arrival=n / arrivals if arrivals else None,
         path_length_m=length,
         goal_progress_m=progress,
+        episodes=len(episodes),
+        success_rate=arrivals / len(episodes) if episodes else None,
+        spl=spl,
+        collisions_per_km=collisions / (length / 1000.0) if length > 0 else 0.0,
+        decisions_per_collision=n / collisions if collisions else None,
     )
 
 
-def mean_std(values: list[float]) -> dict[str, float]:
-    """``{"mean", "std"}`` with the sample standard deviation (0 for one value)."""
-    arr = np.asarray(values, dtype=float)
+def mean_std(values: list[float | None]) -> dict[str, float | None]:
+    """``{"mean", "std"}``, sample standard deviation (0 for one value); ``None``s skipped."""
+    arr = np.asarray([v for v in values if v is not None], dtype=float)
     if arr.size == 0:
-        return {"mean": math.nan, "std": math.nan}
+        return {"mean": None, "std": None}
     std = float(arr.std(ddof=1)) if arr.size > 1 else 0.0
     return {"mean": float(arr.mean()), "std": std}
 
 
 def summarise(runs: list[RunMetrics]) -> dict[str, Any]:
     """Mean and std of the headline figures over runs, plus totals."""
-    out: dict[str, Any] = {k: mean_std([getattr(r, k) for r in runs]) for k in HEADLINE}
+    keys = HEADLINE + STANDARD
+    out: dict[str, Any] = {k: mean_std([getattr(r, k) for r in runs]) for k in keys}
     arrivals = sum(r.goal_arrivals for r in runs)
     decisions = sum(r.decisions for r in runs)
+    collisions = sum(r.collisions for r in runs)
     out.update(
         {
             "runs": len(runs),
             "total_decisions": decisions,
             "goal_arrivals": arrivals,
-            "collisions": sum(r.collisions for r in runs),
+            "collisions": collisions,
             "resets": sum(r.resets for r in runs),
             "decisions_per_arrival": decisions / arrivals if arrivals else None,
+            "decisions_per_collision": decisions / collisions if collisions else None,
+            "episodes": sum(r.episodes for r in runs),
+            "success_pooled": arrivals / (arrivals + collisions) if arrivals + collisions else None,
         }
     )
     return out

@@ -17,6 +17,8 @@ from selfnav.controllers.base import Controller
 from selfnav.simulator import Simulator
 
 RUN_FORMAT = "selfnav-run/1"
+#: Where episodes start after a reset: the paper's random start zones, or the initial pose.
+START_MODES = ("random", "initial")
 
 
 @dataclass(frozen=True)
@@ -104,10 +106,19 @@ def drive(
     decisions: int,
     progress: bool = False,
     desc: str = "driving",
+    start: str = "random",
 ) -> Trajectory:
-    """Run ``controller`` for ``decisions`` moves from the simulator's current pose."""
+    """Run ``controller`` for ``decisions`` moves from the simulator's current pose.
+
+    ``start`` says where an episode begins after a reset: ``random`` (the paper's:
+    a random start zone, a random yaw) or ``initial`` (the pose this run began at,
+    so every episode is a full traverse from the initial start).
+    """
     if decisions <= 0:
         raise ValueError(f"decisions must be > 0, got {decisions}")
+    if start not in START_MODES:
+        raise ValueError(f"start must be one of {', '.join(START_MODES)}, got {start!r}")
+    initial = sim.pose
     n = decisions
     starts, ends = np.empty((n, 3)), np.empty((n, 3))
     chosen = np.empty(n, dtype=np.int8)
@@ -129,7 +140,7 @@ def drive(
             result.path_length_m,
         )
         if result.collided or result.reached_goal:
-            sim.reset()
+            sim.reset(initial if start == "initial" else None)
     return Trajectory(
         starts,
         ends,

@@ -33,6 +33,9 @@ class ArenaConfig:
         min_gap_m: smallest edge-to-edge gap between boxes, and to the walls.
         max_neighbour_m: every box has a box or wall within this gap, metres.
         rotated: give boxes random yaws (the paper's are axis-aligned).
+        n_walls: how many of the boxes are long wall segments (placed first), 0 in the paper.
+        wall_length_m: ``(min, max)`` length of a wall segment, metres.
+        wall_thickness_m: thickness of a wall segment, metres.
         n_zones: number of start zones; the first sits south-centre.
         zone_radius_m: start-zone radius, metres.
         zone_margin_m: extra box-free margin around each start zone, metres.
@@ -47,6 +50,9 @@ class ArenaConfig:
     min_gap_m: float = 1.0
     max_neighbour_m: float = 5.0
     rotated: bool = False
+    n_walls: int = 0
+    wall_length_m: tuple[float, float] = (3.0, 8.0)
+    wall_thickness_m: float = 0.2
     n_zones: int = 10
     zone_radius_m: float = 1.0
     zone_margin_m: float = 0.5
@@ -59,6 +65,11 @@ class ArenaConfig:
             raise ValueError("ArenaConfig: need 0 < min_side_m <= max_side_m")
         if self.n_boxes < 0 or self.n_zones < 1:
             raise ValueError("ArenaConfig: need n_boxes >= 0 and n_zones >= 1")
+        if not 0 <= self.n_walls <= self.n_boxes:
+            raise ValueError("ArenaConfig: need 0 <= n_walls <= n_boxes")
+        lo, hi = self.wall_length_m
+        if not 0 < self.wall_thickness_m <= lo <= hi:
+            raise ValueError("ArenaConfig: need 0 < wall_thickness_m <= wall_length_m[0] <= [1]")
         inner = self.width_m - 2 * (self.zone_radius_m + 1.0)
         if inner < 0 or self.length_m < 4 * self.zone_radius_m:
             raise ValueError("ArenaConfig: arena too small for its start zones")
@@ -126,7 +137,15 @@ def generate_arena(seed: int = 0, config: ArenaConfig | None = None) -> World:
             rows, polys = _drop_lonely(rows, polys, cfg)
             if len(rows) == cfg.n_boxes:
                 break
-        w, h = (round(float(v), 3) for v in rng.uniform(cfg.min_side_m, cfg.max_side_m, 2))
+        if len(rows) < cfg.n_walls:
+            # A wall segment, along x or y; only drawn when asked, so the paper's arenas
+            # keep their random sequence (and bytes).
+            long = round(float(rng.uniform(*cfg.wall_length_m)), 3)
+            w, h = (
+                (long, cfg.wall_thickness_m) if rng.random() < 0.5 else (cfg.wall_thickness_m, long)
+            )
+        else:
+            w, h = (round(float(v), 3) for v in rng.uniform(cfg.min_side_m, cfg.max_side_m, 2))
         yaw = round(float(rng.uniform(0.0, math.pi / 2)), 4) if cfg.rotated else 0.0
         x = round(float(rng.uniform(0.0, cfg.width_m)), 3)
         y = round(float(rng.uniform(0.0, cfg.length_m)), 3)
@@ -158,3 +177,46 @@ def _drop_lonely(rows: list, polys: NDArray, cfg: ArenaConfig) -> tuple[list, ND
         )
     mask = np.array(keep, dtype=bool)
     return [r for r, k in zip(rows, mask, strict=True) if k], polys[mask]
+
+
+#: World kinds beyond the paper's arena, for evaluation on worlds a controller never saw:
+#: ``ArenaConfig`` options by name (``arena`` is the paper's).
+LAYOUTS: dict[str, dict] = {
+    "arena": {},
+    "rotated": {"rotated": True},
+    "small-boxes": {"min_side_m": 0.2, "max_side_m": 0.6, "n_boxes": 200},
+    "large-boxes": {"min_side_m": 1.0, "max_side_m": 2.5, "n_boxes": 100},
+    "dense": {"n_boxes": 210},
+    "walls": {"n_walls": 14, "n_boxes": 110},
+}
+
+
+def generate_layout(kind: str, seed: int = 0) -> World:
+    """A world of one of the :data:`LAYOUTS` kinds, seeded."""
+    if kind not in LAYOUTS:
+        raise ValueError(f"unknown layout {kind!r}: expected one of {', '.join(LAYOUTS)}")
+    return generate_arena(seed, ArenaConfig(**LAYOUTS[kind]))
+
+
+def turn_to_goal(world: World, goal_bearing_deg: float) -> World:
+    """``world`` turned clockwise so that its north (the paper's goal) lies along the bearing.
+
+    Only quarter turns (0, 90, 180, 270 degrees) keep the walls on the axes. The
+    turned world is the same obstacle course relative to the goal: a controller that
+    takes the goal bearing as a parameter should score the same on it.
+    """
+    quarter = round(float(goal_bearing_deg) / 90.0)
+    if not math.isclose(goal_bearing_deg, 90.0 * quarter, abs_tol=1e-9):
+        raise ValueError(f"a world turns by quarter turns only, got {goal_bearing_deg!r} degrees")
+    for _ in range(quarter % 4):
+        # Clockwise by 90 degrees: (x, y) -> (y, W - x); the box's own x axis turns too.
+        width = world.width
+        boxes = tuple(
+            Box(b.y, round(width - b.x, 9), b.h, b.w, b.yaw)
+            if b.yaw == 0.0
+            else Box(b.y, round(width - b.x, 9), b.w, b.h, b.yaw - math.pi / 2)
+            for b in world.boxes
+        )
+        zones = tuple(StartZone(z.y, round(width - z.x, 9), z.r) for z in world.start_zones)
+        world = World(world.length, width, boxes, zones)
+    return world

@@ -39,7 +39,27 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="K",
         help="also on K new worlds",
     )
-    p.add_argument("--goal-bearing", type=finite, default=0.0, help="goal bearing, degrees (0)")
+    p.add_argument(
+        "--layouts",
+        default="",
+        metavar="K1,K2",
+        help="also one unseen world of each layout kind (all: every kind but arena)",
+    )
+    p.add_argument(
+        "--goal-bearing",
+        type=finite,
+        default=0.0,
+        help="goal bearing, degrees (0); generated worlds are turned by quarter turns so "
+        "their far end lies along it (90: the same courses with the goal in the east)",
+    )
+    p.add_argument(
+        "--start",
+        choices=("random", "initial"),
+        default="random",
+        help="where episodes start after a reset: the paper's random start zones (default) "
+        "or the initial start zone, facing the goal",
+    )
+    p.add_argument("--shield", action="store_true", help="run a model behind the safety shield")
     p.add_argument(
         "--workers", type=positive_int, help="worker processes (default: min(runs, CPUs))"
     )
@@ -50,14 +70,28 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from selfnav.evaluation import evaluate, save_evaluation
     from selfnav.world import World
+    from selfnav.worldgen import LAYOUTS, turn_to_goal
 
     options = {}
     if args.output_bias is not None:
         if args.output_bias < 0:
             raise ValueError(f"--output-bias must be >= 0, got {args.output_bias:g}")
         options["output_bias"] = args.output_bias
+    if args.shield:
+        options["shield"] = True
+    layouts = [k.strip() for k in args.layouts.split(",") if k.strip()]
+    if layouts == ["all"]:
+        layouts = [k for k in LAYOUTS if k != "arena"]
+    for kind in layouts:
+        if kind not in LAYOUTS:
+            raise ValueError(f"--layouts: unknown kind {kind!r}: expected {', '.join(LAYOUTS)}")
     world = World.load(args.world) if args.world else World.generate(seed=args.world_seed)
-    runs = args.seeds * (1 + args.unseen_worlds)
+    # A generated world is turned so that its far end lies along a quarter-turn goal
+    # bearing: --goal-bearing 90 is then the same course with the goal in the east.
+    turn = args.world is None and float(args.goal_bearing) % 90.0 == 0.0
+    if turn:
+        world = turn_to_goal(world, args.goal_bearing)
+    runs = args.seeds * (1 + args.unseen_worlds + len(layouts))
     workers = args.workers or max(1, min(runs, os.cpu_count() or 1))
     evaluation = evaluate(
         args.controller,
@@ -69,6 +103,9 @@ def run(args: argparse.Namespace) -> int:
         goal_bearing_deg=args.goal_bearing,
         workers=workers,
         progress=not args.quiet and workers == 1,
+        start=args.start,
+        layouts=layouts,
+        turn_worlds=turn,
     )
     files = save_evaluation(evaluation, args.out)
     print(evaluation.table())

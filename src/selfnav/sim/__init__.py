@@ -1,0 +1,1 @@
+"""The simulated world and robot (being moved here from the package root, see LAYOUT.md)."""

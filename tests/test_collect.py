@@ -432,7 +432,7 @@ def test_resume_refuses_another_world_or_job(tmp_path, default_world):
 def test_resume_refuses_another_format(tmp_path, default_world):
     out = tmp_path / "job"
     collect(default_world, CollectConfig(good=100, chunk_good=100), out)
-    text = (out / "_manifest.json").read_text().replace("selfnav-records/1", "selfnav-records/9")
+    text = (out / "_manifest.json").read_text().replace("selfnav-records/2", "selfnav-records/9")
     (out / "_manifest.json").write_text(text)
     with pytest.raises(records.RecordError, match="selfnav-records/9"):
         collect(default_world, CollectConfig(good=100, chunk_good=100), out, resume=True)

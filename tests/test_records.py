@@ -1,4 +1,4 @@
-"""The selfnav-records/1 format: schema, atomic shards, validation that names the file."""
+"""The selfnav-records/2 format: schema, atomic shards, validation that names the file."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ import json
 import numpy as np
 import pyarrow as pa
 import pyarrow.dataset as ds
+import pyarrow.parquet as pa_parquet
 import pytest
 
 from selfnav import records
@@ -53,9 +54,12 @@ def test_schema_has_exactly_the_contract_columns_and_types():
         ("episode", pa.int64()),
         ("step", pa.int64()),
         ("format", pa.string()),
+        ("safe", pa.list_(pa.bool_(), 3)),
+        ("progress_m", pa.list_(pa.float32(), 3)),
+        ("horizon", pa.int64()),
     ]
     assert [(f.name, f.type) for f in records.SCHEMA] == expected
-    assert records.SCHEMA.metadata[b"selfnav.format"] == b"selfnav-records/1"
+    assert records.SCHEMA.metadata[b"selfnav.format"] == b"selfnav-records/2"
 
 
 def test_shard_round_trips_and_is_an_ordinary_parquet_dataset(tmp_path):
@@ -64,7 +68,7 @@ def test_shard_round_trips_and_is_an_ordinary_parquet_dataset(tmp_path):
     assert path == tmp_path / "part-000000.parquet"
     table = records.read_records(tmp_path)
     assert table.num_rows == 4
-    assert table.column("format").to_pylist() == ["selfnav-records/1"] * 4
+    assert table.column("format").to_pylist() == ["selfnav-records/2"] * 4
     np.testing.assert_array_equal(
         records.ranges_array(table), np.asarray(cols["ranges"], dtype=np.float32)
     )
@@ -197,3 +201,26 @@ def test_folder_names_follow_sector_and_decision():
     table = records.make_table(_columns())
     assert records.folder_names(table).tolist() == ["N_LEFT", "E_LEFT", "S_LEFT", "W_LEFT"]
     assert len(records.FOLDERS) == 12 and records.FOLDERS[0] == "N_STRAIGHT"
+
+
+def test_branching_labels_round_trip_and_version_1_shards_still_read(tmp_path):
+    cols = _columns()
+    safe = np.array([[True, False, True]] * 4)
+    progress = np.where(safe, 1.5, np.nan)
+    records.write_shard(tmp_path, {**cols, "safe": safe, "progress_m": progress, "horizon": 5}, "b")
+    # A shard as selfnav 0.x wrote it: the version-1 columns and metadata only.
+    old = records.make_table(cols).select(list(records.SCHEMA_V1.names))
+    at = old.schema.get_field_index("format")
+    old = old.set_column(at, "format", pa.array(["selfnav-records/1"] * 4))
+    old = pa.Table.from_arrays(old.columns, schema=records.SCHEMA_V1)
+    pa_parquet.write_table(old, tmp_path / "a.parquet")
+    table = records.read_records(tmp_path)
+    assert table.schema.names == list(records.COLUMNS)
+    assert table.column("safe").to_pylist() == [None] * 4 + [[True, False, True]] * 4
+    assert table.column("horizon").to_pylist() == [None] * 4 + [5] * 4
+    assert table.column("format").to_pylist()[:1] == ["selfnav-records/1"]
+    assert records.read_records(tmp_path, columns=["safe"]).column("safe").null_count == 4
+    with pytest.raises(records.RecordError, match="NaN exactly"):
+        records.make_table({**cols, "safe": safe, "progress_m": np.ones((4, 3)), "horizon": 5})
+    with pytest.raises(records.RecordError, match="go together"):
+        records.make_table({**cols, "safe": safe})

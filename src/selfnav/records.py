@@ -1,4 +1,4 @@
-"""Decision records on disk: Parquet shards of the ``selfnav-records/1`` format.
+"""Decision records on disk: Parquet shards of the ``selfnav-records/2`` format.
 
 A record is one decision taken at one pose: the raw scan there, the pose, the
 compass bearing and its sector, the move, whether it was good, where it came
@@ -25,8 +25,19 @@ The columns (:data:`SCHEMA`; every one required):
 ``seed``            int64                      the seed of the job that made it
 ``episode``         int64                      run (between resets) it belongs to
 ``step``            int64                      decision point within that run, from 0
-``format``          string                     ``selfnav-records/1``
+``format``          string                     the format the row was written in
+``safe``            fixed_size_list<bool>[3]   branching labels (SPEC section 11), null
+                                               when the state was not labelled: whether
+                                               STRAIGHT, LEFT, RIGHT has a collision-free
+                                               continuation of ``horizon`` more moves
+``progress_m``      fixed_size_list<float32>   best progress along the goal bearing
+                    [3]                        after each move (metres, NaN if unsafe)
+``horizon``         int64                      the labels' horizon (null: unlabelled)
 ==================  =========================  ========================================
+
+Version 2 added the last three columns. ``selfnav-records/1`` shards (without
+them) are still read: their rows come back with the label columns null, so old
+and new shards mix in one directory.
 
 Shards are written atomically (a hidden temporary file, then a rename), so a
 killed writer leaves only whole shards. Files whose names start with ``.`` or
@@ -52,7 +63,12 @@ import pyarrow.parquet as pq
 from selfnav.frames import sector_names
 
 #: Format version of the records, stored in every row and in each shard's schema metadata.
-FORMAT = "selfnav-records/1"
+FORMAT = "selfnav-records/2"
+#: The first version, without branching labels: still read.
+FORMAT_V1 = "selfnav-records/1"
+READABLE_FORMATS = (FORMAT_V1, FORMAT)
+#: The label columns version 2 added, nullable (null: the state was not labelled).
+LABEL_COLUMNS = ("safe", "progress_m", "horizon")
 #: Beams per scan (the Hokuyo URG-04LX as the paper simulated it).
 BEAMS = 667
 SECTORS = ("N", "E", "S", "W")
@@ -69,38 +85,77 @@ STATS_KEY = b"selfnav.stats"
 MANIFEST_NAME = "_manifest.json"
 SHARD_SUFFIX = ".parquet"
 
-SCHEMA = pa.schema(
-    [
-        pa.field("ranges", pa.list_(pa.float32(), BEAMS), nullable=False),
-        pa.field("x", pa.float64(), nullable=False),
-        pa.field("y", pa.float64(), nullable=False),
-        pa.field("yaw", pa.float64(), nullable=False),
-        pa.field("bearing_deg", pa.float64(), nullable=False),
-        pa.field("goal_bearing_deg", pa.float64(), nullable=False),
-        pa.field("sector", pa.string(), nullable=False),
-        pa.field("decision", pa.string(), nullable=False),
-        pa.field("label", pa.string(), nullable=False),
-        pa.field("source", pa.string(), nullable=False),
-        pa.field("world_id", pa.string(), nullable=False),
-        pa.field("seed", pa.int64(), nullable=False),
-        pa.field("episode", pa.int64(), nullable=False),
-        pa.field("step", pa.int64(), nullable=False),
-        pa.field("format", pa.string(), nullable=False),
-    ],
-    metadata={FORMAT_KEY: FORMAT.encode()},
-)
+_FIELDS_V1 = [
+    pa.field("ranges", pa.list_(pa.float32(), BEAMS), nullable=False),
+    pa.field("x", pa.float64(), nullable=False),
+    pa.field("y", pa.float64(), nullable=False),
+    pa.field("yaw", pa.float64(), nullable=False),
+    pa.field("bearing_deg", pa.float64(), nullable=False),
+    pa.field("goal_bearing_deg", pa.float64(), nullable=False),
+    pa.field("sector", pa.string(), nullable=False),
+    pa.field("decision", pa.string(), nullable=False),
+    pa.field("label", pa.string(), nullable=False),
+    pa.field("source", pa.string(), nullable=False),
+    pa.field("world_id", pa.string(), nullable=False),
+    pa.field("seed", pa.int64(), nullable=False),
+    pa.field("episode", pa.int64(), nullable=False),
+    pa.field("step", pa.int64(), nullable=False),
+    pa.field("format", pa.string(), nullable=False),
+]
+_LABEL_FIELDS = [
+    pa.field("safe", pa.list_(pa.bool_(), 3), nullable=True),
+    pa.field("progress_m", pa.list_(pa.float32(), 3), nullable=True),
+    pa.field("horizon", pa.int64(), nullable=True),
+]
+SCHEMA = pa.schema(_FIELDS_V1 + _LABEL_FIELDS, metadata={FORMAT_KEY: FORMAT.encode()})
+SCHEMA_V1 = pa.schema(_FIELDS_V1, metadata={FORMAT_KEY: FORMAT_V1.encode()})
 COLUMNS = tuple(SCHEMA.names)
 _STRING_COLUMNS = [f.name for f in SCHEMA if pa.types.is_string(f.type)]
-_SCALAR_COLUMNS = [name for name in COLUMNS if name != "ranges"]
+_SCALAR_COLUMNS = [name for name in COLUMNS if name not in ("ranges", "safe", "progress_m")]
 
 _CATEGORIES = {"sector": SECTORS, "decision": DECISIONS, "label": LABELS, "source": SOURCES}
 
 
-def _same_columns(schema: pa.Schema) -> bool:
-    """Names and types as :data:`SCHEMA` (nullability and metadata aside)."""
-    return schema.names == SCHEMA.names and all(
-        schema.field(f.name).type.equals(f.type) for f in SCHEMA
+def _same_columns(schema: pa.Schema, reference: pa.Schema = SCHEMA) -> bool:
+    """Names and types as ``reference`` (nullability and metadata aside)."""
+    return schema.names == reference.names and all(
+        schema.field(f.name).type.equals(f.type) for f in reference
     )
+
+
+def _label_arrays(columns: Mapping[str, Any], n: int) -> list[pa.Array]:
+    """The label columns from ``safe`` (n, 3), ``progress_m`` (n, 3), ``horizon``; or nulls."""
+    given = [c for c in LABEL_COLUMNS if columns.get(c) is not None]
+    if not given:
+        return [pa.nulls(n, f.type) for f in _LABEL_FIELDS]
+    if len(given) != len(LABEL_COLUMNS):
+        raise RecordError(f"label columns go together: got {given}, need {list(LABEL_COLUMNS)}")
+    safe = np.asarray(columns["safe"])
+    progress = np.asarray(columns["progress_m"], dtype=np.float32)
+    if safe.shape != (n, 3) or safe.dtype != np.bool_:
+        raise RecordError(f"column 'safe': expected booleans of shape ({n}, 3), got {safe.shape}")
+    if progress.shape != (n, 3):
+        raise RecordError(f"column 'progress_m': expected shape ({n}, 3), got {progress.shape}")
+    if not (np.isnan(progress) == ~safe).all():
+        raise RecordError("column 'progress_m': must be NaN exactly where a move is not safe")
+    horizon = np.asarray(columns["horizon"])
+    if horizon.ndim == 0:
+        horizon = np.full(n, horizon)
+    if horizon.shape != (n,) or horizon.dtype.kind not in "iu" or (horizon < 0).any():
+        raise RecordError(f"column 'horizon': expected {n} integers >= 0")
+    return [
+        pa.FixedSizeListArray.from_arrays(pa.array(safe.reshape(-1)), 3),
+        pa.FixedSizeListArray.from_arrays(pa.array(progress.reshape(-1)), 3),
+        pa.array(horizon.astype(np.int64), type=pa.int64()),
+    ]
+
+
+def upgrade(table: pa.Table) -> pa.Table:
+    """A version-1 table with the label columns added as nulls (other tables unchanged)."""
+    if "safe" in table.column_names or not _same_columns(table.schema, SCHEMA_V1):
+        return table
+    arrays = list(table.columns) + [pa.nulls(table.num_rows, f.type) for f in _LABEL_FIELDS]
+    return pa.Table.from_arrays(arrays, schema=SCHEMA)
 
 
 class RecordError(ValueError):
@@ -128,13 +183,14 @@ def make_table(columns: Mapping[str, Any]) -> pa.Table:
     """Build and validate a records table from columns (numpy arrays, lists or scalars).
 
     ``ranges`` is an (n, 667) array; string columns may be a single string that
-    applies to every row; ``format`` may be left out. Raises :class:`RecordError`
-    naming the first column at fault.
+    applies to every row; ``format`` may be left out, and so may the label columns
+    (``safe`` (n, 3) booleans, ``progress_m`` (n, 3), ``horizon``: all or none).
+    Raises :class:`RecordError` naming the first column at fault.
     """
     unknown = set(columns) - set(COLUMNS)
     if unknown:
         raise RecordError(f"unknown column(s) {sorted(unknown)}; expected {list(COLUMNS)}")
-    missing = [c for c in COLUMNS if c not in columns and c != "format"]
+    missing = [c for c in COLUMNS if c not in columns and c != "format" and c not in LABEL_COLUMNS]
     if missing:
         raise RecordError(f"missing column(s) {missing}")
     ranges = np.asarray(columns["ranges"], dtype=np.float32)
@@ -144,7 +200,7 @@ def make_table(columns: Mapping[str, Any]) -> pa.Table:
     arrays: list[pa.Array] = [
         pa.FixedSizeListArray.from_arrays(pa.array(ranges.reshape(-1)), BEAMS)
     ]
-    for name in COLUMNS[1:]:
+    for name in COLUMNS[1 : -len(LABEL_COLUMNS)]:
         kind = SCHEMA.field(name).type
         if name == "format":
             values = columns.get("format", FORMAT)
@@ -167,6 +223,7 @@ def make_table(columns: Mapping[str, Any]) -> pa.Table:
             if dtype is np.float64 and not np.isfinite(values).all():
                 raise RecordError(f"column {name!r}: values must be finite")
             arrays.append(pa.array(values, type=kind))
+    arrays += _label_arrays(columns, n)
     return pa.Table.from_arrays(arrays, schema=SCHEMA)
 
 
@@ -183,6 +240,9 @@ def decision_table(
     seed: int,
     episodes: Any,
     steps: Any,
+    safe: Any = None,
+    progress_m: Any = None,
+    horizon: Any = None,
 ) -> pa.Table:
     """Records from per-decision arrays: the one place sectors and names are derived.
 
@@ -192,6 +252,7 @@ def decision_table(
         bearing_deg: (n,) compass bearings read there (the sector comes from these).
         decisions: (n,) decision numbers 1..3.
         good: (n,) True for ``good``, False for ``bad``.
+        safe, progress_m, horizon: branching labels (see :func:`make_table`), or None.
     """
     poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
     n = len(poses)
@@ -213,6 +274,9 @@ def decision_table(
             "seed": np.full(n, int(seed), dtype=np.int64),
             "episode": np.asarray(episodes, dtype=np.int64),
             "step": np.asarray(steps, dtype=np.int64),
+            "safe": safe,
+            "progress_m": progress_m,
+            "horizon": horizon,
         }
     )
 
@@ -239,13 +303,14 @@ def write_shard(
     if not name or name[0] in "._" or not all(c.isalnum() or c in "-_" for c in name):
         raise RecordError(f"bad shard name {name!r}")
     table = (
-        table_or_columns if isinstance(table_or_columns, pa.Table) else make_table(table_or_columns)
+        upgrade(table_or_columns)
+        if isinstance(table_or_columns, pa.Table)
+        else make_table(table_or_columns)
     )
     if not _same_columns(table.schema):
         raise RecordError(f"shard {name!r}: table does not have the {FORMAT} columns")
-    if table.schema.metadata and table.schema.metadata.get(FORMAT_KEY, FORMAT.encode()) != (
-        FORMAT.encode()
-    ):
+    found = (table.schema.metadata or {}).get(FORMAT_KEY, FORMAT.encode())
+    if found not in {f.encode() for f in READABLE_FORMATS}:
         raise RecordError(f"shard {name!r}: table is not in the {FORMAT} format")
     try:
         table = pa.Table.from_arrays(table.columns, schema=SCHEMA)
@@ -309,11 +374,12 @@ def _open(path: Path) -> pq.ParquetFile:
         raise RecordError(f"{path}: corrupted or truncated Parquet shard ({exc})") from None
     schema = handle.schema_arrow
     found = (schema.metadata or {}).get(FORMAT_KEY)
-    if found != FORMAT.encode():
+    if found not in {f.encode() for f in READABLE_FORMATS}:
         what = found.decode(errors="replace") if found else "none"
         raise RecordError(f"{path}: format {what!r}, expected {FORMAT!r}")
-    if not _same_columns(schema):
-        raise RecordError(f"{path}: columns do not match the {FORMAT} schema")
+    reference = SCHEMA if found == FORMAT.encode() else SCHEMA_V1
+    if not _same_columns(schema, reference):
+        raise RecordError(f"{path}: columns do not match the {found.decode()} schema")
     return handle
 
 
@@ -331,14 +397,28 @@ def read_shard(path: str | os.PathLike, columns: list[str] | None = None) -> pa.
         if unknown:
             raise RecordError(f"unknown column(s) {sorted(unknown)}; expected {list(COLUMNS)}")
     handle = _open(path)
+    old = "safe" not in handle.schema_arrow.names
+    wanted = columns
+    if old and columns is not None:
+        wanted = [c for c in columns if c not in LABEL_COLUMNS]
     try:
-        table = handle.read(columns=columns)
+        table = handle.read(columns=wanted)
     except (pa.ArrowException, OSError) as exc:
         raise RecordError(f"{path}: corrupted Parquet shard ({exc})") from None
     if table.num_rows != handle.metadata.num_rows:
         raise RecordError(
             f"{path}: truncated shard ({table.num_rows} of {handle.metadata.num_rows})"
         )
+    if old:
+        # A version-1 shard: its rows are unlabelled.
+        n = table.num_rows
+        for f in _LABEL_FIELDS:
+            if columns is None or f.name in columns:
+                table = table.append_column(f, pa.nulls(n, f.type))
+        if columns is not None:
+            table = table.select(columns)
+        else:
+            table = pa.Table.from_arrays(table.columns, schema=SCHEMA)
     return table
 
 
@@ -418,7 +498,13 @@ class Manifest:
     def mismatches(self, other: Manifest) -> list[str]:
         """Fields on which two manifests differ, as ``name: this != other`` lines."""
         mine, theirs = asdict(self), asdict(other)
-        return [f"{k}: {mine[k]!r} != {theirs[k]!r}" for k in mine if mine[k] != theirs[k]]
+        # Shards of every readable version mix in one directory.
+        same = {mine["format"], theirs["format"]} <= set(READABLE_FORMATS)
+        return [
+            f"{k}: {mine[k]!r} != {theirs[k]!r}"
+            for k in mine
+            if mine[k] != theirs[k] and not (k == "format" and same)
+        ]
 
 
 def write_manifest(directory: str | os.PathLike, manifest: Manifest) -> Path:
@@ -439,7 +525,7 @@ def read_manifest(directory: str | os.PathLike) -> Manifest | None:
         return None
     try:
         data = json.loads(path.read_text())
-        if data.get("format") != FORMAT:
+        if data.get("format") not in READABLE_FORMATS:
             raise RecordError(
                 f"{path}: records format {data.get('format')!r}, this selfnav reads {FORMAT!r}"
             )

@@ -168,7 +168,7 @@ def test_output_bias_turns_the_papers_example_north(model_dirs):
     plain = CNNController(model_dirs[1])
     biased = CNNController(model_dirs[1], output_bias=0.1)
     for c in (plain, biased):
-        c._probabilities = lambda image: np.array([0.45, 0.40, 0.15])
+        c._outputs = lambda image: np.array([0.45, 0.40, 0.15])
     assert plain.decide(OPEN, 90.0) is Decision.STRAIGHT
     assert biased.decide(OPEN, 90.0) is Decision.LEFT
     assert load_controller(str(model_dirs[1]), output_bias=0.1).output_bias == 0.1

@@ -330,3 +330,73 @@ def _render(ranges, bearing, goal, rows, downsampling) -> NDArray[np.uint8]:
             ranges[sel], bearing[sel], float(g), rows=rows, downsampling=downsampling
         )
     return out
+
+
+@dataclass
+class LabelledSet:
+    """Images with branching labels (SPEC section 11), for a multi-label network.
+
+    One image can have several good moves, so each carries all three labels.
+
+    Attributes:
+        images: (n, rows, 67) uint8.
+        safe: (n, 3) whether STRAIGHT, LEFT, RIGHT is safe.
+        regret_m: (n, 3) each safe move's best progress minus the best safe move's
+            (metres, <= 0; ``NaN`` where the move is not safe).
+        summary: a JSON-able description.
+    """
+
+    images: NDArray[np.uint8]
+    safe: NDArray[np.bool_]
+    regret_m: NDArray[np.float32]
+    summary: dict[str, Any] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.safe)
+
+
+def regret(progress_m: NDArray) -> NDArray[np.float32]:
+    """Each move's progress minus the best safe move's (``NaN`` stays ``NaN``)."""
+    p = np.asarray(progress_m, dtype=np.float64)
+    any_safe = ~np.isnan(p).all(axis=1)
+    best = np.full(len(p), np.nan)
+    best[any_safe] = np.nanmax(p[any_safe], axis=1)
+    return (p - best[:, None]).astype(np.float32)
+
+
+def labelled_set(
+    table: Any,
+    rows: int = 2,
+    downsampling: Literal["stride", "min"] = "stride",
+    seed: int = 0,
+) -> LabelledSet:
+    """A shuffled :class:`LabelledSet` from records that carry branching labels.
+
+    Raises:
+        ValueError: a record without labels (``safe`` null) is in ``table``.
+    """
+    from selfnav.records import ranges_array
+
+    safe_col = table.column("safe")
+    if safe_col.null_count:
+        raise ValueError(f"{safe_col.null_count} records carry no branching labels")
+    n = table.num_rows
+    safe = np.asarray(safe_col.combine_chunks().flatten(), dtype=bool).reshape(n, 3)
+    progress = (
+        table.column("progress_m").combine_chunks().flatten().to_numpy(zero_copy_only=False)
+    ).reshape(n, 3)
+    ranges = ranges_array(table)
+    bearing = table.column("bearing_deg").to_numpy()
+    goal = table.column("goal_bearing_deg").to_numpy()
+    images = _render(ranges, bearing, goal, rows, downsampling)
+    order = np.random.default_rng(seed).permutation(n)
+    summary = {
+        "kind": "branching",
+        "image": f"{rows}x{images.shape[-1]}",
+        "downsampling": downsampling,
+        "images": int(n),
+        "safe_share": [round(float(v), 4) for v in safe.mean(axis=0)] if n else [],
+        "no_safe_move": int((~safe.any(axis=1)).sum()),
+        "seed": int(seed),
+    }
+    return LabelledSet(images[order], safe[order], regret(progress)[order], summary)

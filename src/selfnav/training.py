@@ -7,6 +7,12 @@ validation, and MATLAB's defaults the paper did not change: L2 regularisation
 (MATLAB's default is once) and validate once per epoch (MATLAB: every 50
 iterations, which costs more than the training itself on 2 cores).
 
+A multi-label network (``spec.heads == "multilabel"``) trains in the same loop
+on a :class:`~selfnav.datasets.LabelledSet`: binary cross-entropy on the three
+safety logits plus a Huber loss on the progress (regret) of the safe moves; its
+accuracy is the share of images on which the decision rule's pick is safe and
+within ``tie_m`` of the best move's progress.
+
 Determinism: ``torch.manual_seed(seed)``, ``torch.use_deterministic_algorithms``
 and a fixed thread count; the same set, seed and threads give bit-identical
 weights. PyTorch is imported only when training runs.
@@ -23,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from selfnav.datasets import TrainingSet
+from selfnav.datasets import LabelledSet, TrainingSet
 from selfnav.model.spec import ModelSpec
 
 
@@ -43,6 +49,9 @@ class TrainConfig:
             thread gains little, and on a shared machine OpenMP threads spinning at
             barriers made 2-thread training 5-10x slower than 1 thread.
         seed: initial weights, split and shuffling.
+        optimizer: ``sgdm`` (the paper's, MATLAB's) or ``adam``.
+        progress_weight: weight of a multi-label model's progress loss.
+        tie_m: a multi-label pick within this of the best progress counts as right.
     """
 
     learning_rate: float = 1e-4
@@ -53,8 +62,13 @@ class TrainConfig:
     weight_decay: float = 1e-4
     threads: int = 1
     seed: int = 0
+    optimizer: str = "sgdm"
+    progress_weight: float = 1.0
+    tie_m: float = 0.05
 
     def __post_init__(self) -> None:
+        if self.optimizer not in ("sgdm", "adam"):
+            raise ValueError(f"optimizer must be 'sgdm' or 'adam', got {self.optimizer!r}")
         if not (self.learning_rate > 0 and math.isfinite(self.learning_rate)):
             raise ValueError(f"learning_rate must be > 0, got {self.learning_rate}")
         if self.epochs <= 0 or self.batch_size <= 0 or self.threads <= 0:
@@ -92,15 +106,68 @@ class TrainResult:
     summary: dict[str, Any]
 
 
+class _Objective:
+    """What the loop minimises and reports, for one kind of head."""
+
+    def __init__(self, spec: ModelSpec, config: TrainConfig) -> None:
+        import torch
+        from torch import nn
+
+        self.multilabel = spec.heads == "multilabel"
+        self.config = config
+        self._ce = nn.CrossEntropyLoss()
+        self._bce = nn.BCEWithLogitsLoss()
+        self._torch = torch
+
+    def targets(self, data: TrainingSet | LabelledSet):
+        torch = self._torch
+        if not self.multilabel:
+            if not isinstance(data, TrainingSet):
+                raise ValueError("a softmax model trains on a TrainingSet (one label an image)")
+            return torch.from_numpy(data.labels.astype(np.int64))
+        if not isinstance(data, LabelledSet):
+            raise ValueError("a multi-label model trains on a LabelledSet (branching labels)")
+        known = ~np.isnan(data.regret_m)
+        t = np.concatenate(
+            [data.safe.astype(np.float32), np.nan_to_num(data.regret_m), known.astype(np.float32)],
+            axis=1,
+        )
+        return torch.from_numpy(t.astype(np.float32))
+
+    def loss(self, out, y):
+        if not self.multilabel:
+            return self._ce(out, y)
+        torch = self._torch
+        safety = self._bce(out[:, :3], y[:, :3])
+        mask = y[:, 6:]
+        huber = torch.nn.functional.huber_loss(out[:, 3:], y[:, 3:6], reduction="none", delta=0.5)
+        progress = (huber * mask).sum() / mask.sum().clamp(min=1.0)
+        return safety + self.config.progress_weight * progress
+
+    def correct(self, out, y) -> int:
+        if not self.multilabel:
+            return int((out.argmax(1) == y).sum())
+        torch = self._torch
+        candidate = out[:, :3] > 0
+        score = torch.where(candidate, out[:, 3:], torch.full_like(out[:, 3:], -1e9))
+        pick = torch.where(candidate.any(1), score.argmax(1), out[:, :3].argmax(1))[:, None]
+        safe = y[:, :3].gather(1, pick)[:, 0] > 0.5
+        good = y[:, 3:6].gather(1, pick)[:, 0] >= -self.config.tie_m
+        return int((safe & good).sum())
+
+
 def train(
-    data: TrainingSet,
+    data: TrainingSet | LabelledSet,
     spec: ModelSpec,
     config: TrainConfig | None = None,
     progress: bool = False,
 ) -> TrainResult:
-    """Train a fresh network on ``data``; returns weights, per-iteration curves and a summary."""
+    """Train a fresh network on ``data``; returns weights, per-iteration curves and a summary.
+
+    ``data`` is a :class:`TrainingSet` for the paper's softmax head, a
+    :class:`LabelledSet` for a multi-label one (``spec.heads``).
+    """
     import torch
-    from torch import nn
     from tqdm.auto import tqdm
 
     from selfnav.model.torch_net import SelfNavCNN
@@ -111,6 +178,7 @@ def train(
             f"training images have shape {data.images.shape[1:]}, "
             f"but the model is {spec.image_type}"
         )
+    objective = _Objective(spec, config)
     n = len(data)
     n_val = int(round(n * config.validation_fraction))
     if n - n_val < config.batch_size:
@@ -127,7 +195,7 @@ def train(
         order = rng.permutation(n)
         val_idx, train_idx = order[:n_val], order[n_val:]
         images = torch.from_numpy(np.ascontiguousarray(data.images))
-        labels = torch.from_numpy(data.labels.astype(np.int64))
+        labels = objective.targets(data)
         x_train, y_train = images[train_idx], labels[train_idx]
         x_val, y_val = images[val_idx], labels[val_idx]
         net = SelfNavCNN(spec).to(memory_format=torch.channels_last)  # type: ignore[call-overload]
@@ -137,14 +205,20 @@ def train(
         mean = net.input_mean
         xc_train = x_train.float() - mean
         xc_val = x_val.float() - mean
-        opt = torch.optim.SGD(
-            net.parameters(),
-            lr=config.learning_rate,
-            momentum=config.momentum,
-            weight_decay=config.weight_decay,
-            foreach=True,
-        )
-        loss_fn = nn.CrossEntropyLoss()
+        opt: torch.optim.Optimizer
+        if config.optimizer == "adam":
+            opt = torch.optim.Adam(
+                net.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay
+            )
+        else:
+            opt = torch.optim.SGD(
+                net.parameters(),
+                lr=config.learning_rate,
+                momentum=config.momentum,
+                weight_decay=config.weight_decay,
+                foreach=True,
+            )
+        loss_fn = objective.loss
         per_epoch = len(train_idx) // config.batch_size
         gen = torch.Generator().manual_seed(config.seed)
         curves: list[dict[str, float | int | None]] = []
@@ -169,7 +243,7 @@ def train(
                 loss.backward()
                 opt.step()
                 iteration += 1
-                acc = float((out.argmax(1) == yb).float().mean())
+                acc = objective.correct(out.detach(), yb) / len(yb)
                 curves.append(
                     {
                         "iteration": iteration,
@@ -182,7 +256,7 @@ def train(
                 )
                 bar.update(1)
             if n_val:
-                val_loss, val_acc = _evaluate(net, xc_val, y_val, loss_fn)
+                val_loss, val_acc = _evaluate(net, xc_val, y_val, objective)
                 curves[-1]["val_loss"], curves[-1]["val_accuracy"] = val_loss, val_acc
                 bar.set_postfix(epoch=epoch, val_acc=f"{val_acc:.3f}")
         bar.close()
@@ -208,7 +282,7 @@ def train(
     return TrainResult(tensors, curves, summary)
 
 
-def _evaluate(net, x, y, loss_fn, batch: int = 8192) -> tuple[float, float]:
+def _evaluate(net, x, y, objective: _Objective, batch: int = 8192) -> tuple[float, float]:
     import torch
 
     net.eval()
@@ -216,8 +290,8 @@ def _evaluate(net, x, y, loss_fn, batch: int = 8192) -> tuple[float, float]:
     with torch.no_grad():
         for i in range(0, len(y), batch):
             out = net.forward_centred(x[i : i + batch])
-            total_loss += float(loss_fn(out, y[i : i + batch])) * len(out)
-            correct += int((out.argmax(1) == y[i : i + batch]).sum())
+            total_loss += float(objective.loss(out, y[i : i + batch])) * len(out)
+            correct += objective.correct(out, y[i : i + batch])
     net.train()
     return total_loss / len(y), correct / len(y)
 
@@ -278,7 +352,7 @@ def plot_curves(curves: list[dict], path: str | Path, title: str = "training pro
 
 
 def train_and_save(
-    data: TrainingSet,
+    data: TrainingSet | LabelledSet,
     spec: ModelSpec,
     out: str | Path,
     config: TrainConfig | None = None,

@@ -2,7 +2,10 @@
 
 Plain argmax of the network's output, or the paper's *output-biased* CNN: the
 outputs (softmax probabilities) are scaled by factors that depend on the sector
-the robot faces and on ``x``, then the largest wins. The factor table is
+the robot faces and on ``x``, then the largest wins. A multi-label model (per-move
+safety and progress, SPEC section 11) decides by its
+:class:`~selfnav.model.spec.DecisionRule`, the bias factors scaling its safety
+probabilities. The factor table is
 configuration (:class:`OutputBiasTable`); the default is SPEC section 8's
 *interpretation* of the paper's Table 1, of which only the east row is known.
 
@@ -24,7 +27,7 @@ from selfnav.decision import Decision
 from selfnav.frames import SECTOR_HALF_WIDTH_DEG, heading_offset_deg, wrap_deg
 from selfnav.images import DOWNSAMPLE_FACTOR, downsample
 from selfnav.lidar import LidarConfig
-from selfnav.model.spec import ModelError
+from selfnav.model.spec import DecisionRule, ModelError
 from selfnav.model.store import Model, load_model
 
 _DECISIONS = (Decision.STRAIGHT, Decision.LEFT, Decision.RIGHT)
@@ -92,6 +95,7 @@ class CNNController:
         output_bias: the paper's ``x`` (0 .. 0.25); ``None`` or 0 is plain argmax.
         bias_table: factor table for the output bias (SPEC section 8 by default).
         backend: ``numpy`` (no torch needed) or ``torch``.
+        decision_rule: overrides a multi-label model's rule (``model.json``'s by default).
         max_invalid_fraction: refuse a scan with more ``NaN`` beams than this share;
             a dead lidar returns NaN everywhere and must not read as open space.
     """
@@ -103,6 +107,7 @@ class CNNController:
         bias_table: OutputBiasTable | None = None,
         backend: str = "numpy",
         max_invalid_fraction: float = 0.5,
+        decision_rule: DecisionRule | None = None,
     ) -> None:
         if not isinstance(model, Model) and str(model).endswith(".onnx"):
             from selfnav.model.onnx import OnnxNet
@@ -110,10 +115,13 @@ class CNNController:
             onnx_net = OnnxNet(model)
             self.model: Model | None = None
             self.spec = onnx_net.spec
+            rule = onnx_net.decision_rule
             backend = "onnx"
         else:
             self.model = model if isinstance(model, Model) else load_model(model)
             self.spec = self.model.spec
+            rule = self.model.decision_rule
+        self.decision_rule = decision_rule or rule
         spec = self.spec
         if output_bias is not None and not (math.isfinite(output_bias) and output_bias >= 0):
             raise ValueError(f"output_bias must be a finite number >= 0, got {output_bias!r}")
@@ -125,17 +133,17 @@ class CNNController:
         )
         self._column_deg = np.degrees(self.lidar.angles()[::DOWNSAMPLE_FACTOR])
         if backend == "onnx":
-            self._probabilities = onnx_net.probabilities
+            self._outputs = onnx_net.outputs
         elif backend == "numpy" and self.model is not None:
             net = self.model.numpy_net()
-            self._probabilities = net.probabilities
+            self._outputs = net.outputs
         elif backend == "torch" and self.model is not None:
-            self._probabilities = self._torch_probabilities()
+            self._outputs = self._torch_outputs()
         else:
             raise ValueError(f"unknown backend {backend!r}: expected 'numpy' or 'torch'")
         self.backend = backend
 
-    def _torch_probabilities(self):
+    def _torch_outputs(self):
         import torch
 
         from selfnav.model.torch_net import SelfNavCNN
@@ -147,7 +155,7 @@ class CNNController:
             with torch.no_grad():
                 x = torch.from_numpy(np.asarray(images, dtype=np.uint8))
                 single = x.ndim == 2
-                out = torch.softmax(net(x[None] if single else x), dim=-1).numpy()
+                out = net.outputs(x[None] if single else x).numpy()
             return out[0] if single else out
 
         return run
@@ -194,23 +202,45 @@ class CNNController:
     def probabilities(
         self, ranges: ArrayLike, bearing_deg: float, goal_bearing_deg: float = 0.0
     ) -> NDArray[np.float64]:
-        """The network's softmax output (STRAIGHT, LEFT, RIGHT) for one scan."""
+        """The network's output for one scan: softmax (STRAIGHT, LEFT, RIGHT), or for a
+        multi-label model the safety probabilities and progress values (6,)."""
         return np.asarray(
-            self._probabilities(self.image(ranges, bearing_deg, goal_bearing_deg)), dtype=float
+            self._outputs(self.image(ranges, bearing_deg, goal_bearing_deg)), dtype=float
         )
 
     def decide(
         self, ranges: NDArray[np.float64], bearing_deg: float, goal_bearing_deg: float = 0.0
     ) -> Decision:
+        return self.choose(ranges, bearing_deg, goal_bearing_deg)
+
+    def choose(
+        self,
+        ranges: NDArray[np.float64],
+        bearing_deg: float,
+        goal_bearing_deg: float = 0.0,
+        allowed: NDArray[np.bool_] | None = None,
+    ) -> Decision:
+        """:meth:`decide` among the ``allowed`` moves only (3 booleans; all by default)."""
         p = self.probabilities(ranges, bearing_deg, goal_bearing_deg)
+        factors = None
         if self.output_bias:
             off = float(heading_offset_deg(bearing_deg, goal_bearing_deg))
-            p = p * self.bias_table.factors(off, self.output_bias)
-        return _DECISIONS[int(np.argmax(p))]
+            factors = self.bias_table.factors(off, self.output_bias)
+        return _DECISIONS[int(self._pick(p[None], factors, allowed)[0])]
+
+    def _pick(self, outputs, factors=None, allowed=None) -> NDArray[np.int64]:
+        if self.spec.heads == "multilabel":
+            return self.decision_rule.choose(outputs, factors, allowed)
+        p = np.asarray(outputs, dtype=float)
+        if factors is not None:
+            p = p * factors
+        if allowed is not None:
+            p = np.where(np.asarray(allowed, dtype=bool), p, -np.inf)
+        return np.argmax(p, axis=-1)
 
     def decide_images(self, images: NDArray[np.uint8]) -> NDArray[np.int8]:
-        """Argmax decisions (1..3) for a batch of images (n, rows, 67): no output bias."""
+        """Decisions (1..3) for a batch of images (n, rows, 67): no output bias."""
         images = np.asarray(images)
         if images.ndim != 3:
             raise ModelError(f"expected a batch of images (n, rows, width), got {images.shape}")
-        return (np.argmax(self._probabilities(images), axis=-1) + 1).astype(np.int8)
+        return (self._pick(self._outputs(images)) + 1).astype(np.int8)

@@ -112,3 +112,12 @@ class NumpyCNN:
         z = z - z.max(axis=-1, keepdims=True)
         e = np.exp(z)
         return e / e.sum(axis=-1, keepdims=True)
+
+    def outputs(self, images: ArrayLike) -> NDArray[np.float32]:
+        """What the model's head puts out: softmax probabilities (n, 3) for the paper's
+        head; ``[sigmoid(safety logits), progress]`` (n, 6) for a multi-label one."""
+        if self.spec.heads == "softmax":
+            return self.probabilities(images)
+        z = self.logits(images)
+        safe = 1.0 / (1.0 + np.exp(-z[..., :3]))
+        return np.concatenate((safe, z[..., 3:]), axis=-1).astype(np.float32)

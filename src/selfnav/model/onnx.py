@@ -2,9 +2,10 @@
 
 The graph is built straight from the stored tensors with ``onnx.helper`` (no
 PyTorch): uint8 image in, the training mean subtracted, the three conv - batch
-norm - ReLU (- max pool) blocks, the fully connected layer, softmax out. The
-model's :class:`~selfnav.model.spec.ModelSpec` rides along in the file's
-metadata, so an ``.onnx`` file alone is enough to drive a robot.
+norm - ReLU (- max pool) blocks, the fully connected layer, softmax out (a
+multi-label model: sigmoid safety and raw progress out, ``outputs`` (n, 6)). The
+model's :class:`~selfnav.model.spec.ModelSpec` and decision rule ride along in
+the file's metadata, so an ``.onnx`` file alone is enough to drive a robot.
 """
 
 from __future__ import annotations
@@ -15,10 +16,18 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from selfnav.model.spec import BN_EPS, CLASSES, MODEL_FORMAT, ModelError, ModelSpec
+from selfnav.model.spec import (
+    BN_EPS,
+    CLASSES,
+    MODEL_FORMAT,
+    DecisionRule,
+    ModelError,
+    ModelSpec,
+)
 from selfnav.model.store import Model
 
 SPEC_KEY = "selfnav.spec"
+RULE_KEY = "selfnav.decision_rule"
 FORMAT_KEY = "selfnav.format"
 OPSET = 17
 
@@ -82,13 +91,22 @@ def export_onnx(model: Model, out: str | Path) -> Path:
     nodes += [
         helper.make_node("Flatten", [x], ["flat"], axis=1),
         helper.make_node("Gemm", ["flat", "fc.weight", "fc.bias"], ["logits"], transB=1),
-        helper.make_node("Softmax", ["logits"], ["probabilities"], axis=1),
     ]
+    output = "probabilities" if spec.heads == "softmax" else "outputs"
+    if spec.heads == "softmax":
+        nodes.append(helper.make_node("Softmax", ["logits"], [output], axis=1))
+    else:
+        inits.append(numpy_helper.from_array(np.array([3, 3], dtype=np.int64), "halves"))
+        nodes += [
+            helper.make_node("Split", ["logits", "halves"], ["safety", "progress"], axis=1),
+            helper.make_node("Sigmoid", ["safety"], ["p_safe"]),
+            helper.make_node("Concat", ["p_safe", "progress"], [output], axis=1),
+        ]
     graph = helper.make_graph(
         nodes,
         "selfnav_cnn",
         [helper.make_tensor_value_info("image", TensorProto.UINT8, ["n", spec.rows, spec.width])],
-        [helper.make_tensor_value_info("probabilities", TensorProto.FLOAT, ["n", len(CLASSES)])],
+        [helper.make_tensor_value_info(output, TensorProto.FLOAT, ["n", spec.outputs])],
         inits,
     )
     proto = helper.make_model(
@@ -101,6 +119,7 @@ def export_onnx(model: Model, out: str | Path) -> Path:
             SPEC_KEY: json.dumps(spec.to_dict()),
             FORMAT_KEY: MODEL_FORMAT,
             "selfnav.classes": ",".join(CLASSES),
+            RULE_KEY: json.dumps(model.decision_rule.to_dict()),
         },
     )
     onnx.checker.check_model(proto)
@@ -150,15 +169,23 @@ class OnnxNet:
                 f"{path}: input {[(i.name, i.shape, i.type) for i in inputs]} does "
                 f"not match a {self.spec.image_type} selfnav model (uint8 {want_in})"
             )
-        if len(outputs) != 1 or list(outputs[0].shape)[1:] != [len(CLASSES)]:
+        if len(outputs) != 1 or list(outputs[0].shape)[1:] != [self.spec.outputs]:
             raise ModelError(
                 f"{path}: output {[(o.name, o.shape) for o in outputs]} is not the "
-                f"{len(CLASSES)} decision probabilities"
+                f"{self.spec.outputs} outputs of a {self.spec.heads} selfnav model"
             )
+        self.decision_rule = DecisionRule.from_dict(
+            json.loads(meta[RULE_KEY]) if RULE_KEY in meta else None
+        )
         self._input = inputs[0].name
 
+    def outputs(self, images: ArrayLike) -> NDArray[np.float32]:
+        """The head's outputs (n, 3) or (n, 6) for uint8 images (n, rows, width), or one."""
+        return self.probabilities(images)
+
     def probabilities(self, images: ArrayLike) -> NDArray[np.float32]:
-        """Softmax outputs (n, 3) for uint8 images (n, rows, width), or (3,) for one."""
+        """Softmax outputs (n, 3) for uint8 images (n, rows, width), or (3,) for one
+        (a multi-label model's (n, 6) outputs; see :meth:`outputs`)."""
         x = np.asarray(images, dtype=np.uint8)
         single = x.ndim == 2
         if x.shape[-2:] != (self.spec.rows, self.spec.width):

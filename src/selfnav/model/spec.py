@@ -9,6 +9,14 @@ MATLAB's digit-recognition example)::
     conv 3x3 'same' 32 -> batch norm -> ReLU
     fully connected 3 -> softmax           (STRAIGHT, LEFT, RIGHT)
 
+A **multi-label** model (``heads="multilabel"``, SPEC section 11) has the same
+trunk and a fully connected layer of 6: three safety logits (sigmoid: the
+probability that each move is safe, i.e. has a collision-free continuation)
+and three progress values (metres: how much worse each move's best reachable
+progress along the goal bearing is than the best move's, 0 for the best). A
+:class:`DecisionRule` turns them into a move: the most promising of the moves
+judged safe, the safest among near-ties; its thresholds live in ``model.json``.
+
 A 3x3 'same' convolution over a one-row feature map only ever multiplies its
 middle kernel row with data (the other rows meet zero padding and get zero
 gradient), so on one-row maps it is stored as the 1x3 kernel it is: the same
@@ -18,9 +26,13 @@ function with no dead weights. Pooling floors odd widths, as MATLAB does
 
 from __future__ import annotations
 
+import math
 import re
-from dataclasses import dataclass
-from typing import Literal
+from dataclasses import asdict, dataclass
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
 
 #: Format written by this version; a newer one is refused with a clear error.
 MODEL_FORMAT = "selfnav-model/1"
@@ -29,6 +41,8 @@ MODEL_FORMAT_VERSION = 1
 CLASSES = ("STRAIGHT", "LEFT", "RIGHT")
 CHANNELS = (8, 16, 32)
 BN_EPS = 1e-5
+#: Output layers: the paper's softmax over the three moves, or per-move safety and progress.
+HEADS = ("softmax", "multilabel")
 
 
 class ModelError(ValueError):
@@ -60,6 +74,8 @@ class ModelSpec:
         beams: ranges per scan the model was trained on.
         max_range_m: lidar range mapped to pixel 255.
         fov_deg: lidar field of view the compass row was drawn for.
+        heads: ``softmax`` (3 outputs, the paper's) or ``multilabel`` (3 safety
+            logits and 3 progress values).
     """
 
     rows: int = 2
@@ -68,8 +84,11 @@ class ModelSpec:
     beams: int = 667
     max_range_m: float = 5.6
     fov_deg: float = 240.0
+    heads: Literal["softmax", "multilabel"] = "softmax"
 
     def __post_init__(self) -> None:
+        if self.heads not in HEADS:
+            raise ModelError(f"ModelSpec.heads must be one of {HEADS}, got {self.heads!r}")
         if self.rows not in (1, 2):
             raise ModelError(f"ModelSpec.rows must be 1 (1x67) or 2 (2x67), got {self.rows!r}")
         if self.width < 4:
@@ -86,6 +105,11 @@ class ModelSpec:
         if not match:
             raise ModelError(f"image type must be '1x67' or '2x67', got {image!r}")
         return cls(rows=int(match.group(1)), width=int(match.group(2)), **fields)
+
+    @property
+    def outputs(self) -> int:
+        """Values the network puts out: 3 (softmax) or 6 (safety logits, progress)."""
+        return 2 * len(CLASSES) if self.heads == "multilabel" else len(CLASSES)
 
     @property
     def image_type(self) -> str:
@@ -112,8 +136,8 @@ class ModelSpec:
             shapes[f"conv{name}.bias"] = (cout,)
             for part in ("weight", "bias", "running_mean", "running_var"):
                 shapes[f"bn{name}.{part}"] = (cout,)
-        shapes["fc.weight"] = (len(CLASSES), c3 * self.pooled_widths()[1])
-        shapes["fc.bias"] = (len(CLASSES),)
+        shapes["fc.weight"] = (self.outputs, c3 * self.pooled_widths()[1])
+        shapes["fc.bias"] = (self.outputs,)
         return shapes
 
     def to_dict(self) -> dict:
@@ -125,6 +149,7 @@ class ModelSpec:
             "beams": self.beams,
             "max_range_m": self.max_range_m,
             "fov_deg": self.fov_deg,
+            "heads": self.heads,
         }
 
     @classmethod
@@ -139,6 +164,7 @@ class ModelSpec:
                 beams=int(raw.get("beams", 667)),
                 max_range_m=float(raw.get("max_range_m", 5.6)),
                 fov_deg=float(raw.get("fov_deg", 240.0)),
+                heads=raw.get("heads", "softmax"),
             )
         except (KeyError, TypeError, ValueError) as exc:
             if isinstance(exc, ModelError):
@@ -152,3 +178,79 @@ PIXEL_MAPPING = {
     "compass_row": "round(255 * (1 - |wrap(beam_bearing - goal_bearing)| / 180))",
     "input": "uint8 pixel values 0..255 as float, minus input_mean (MATLAB 'zerocenter')",
 }
+
+
+@dataclass(frozen=True)
+class DecisionRule:
+    """How a multi-label model's outputs become a move: the safest move that makes progress.
+
+    A move is a candidate when its safety probability reaches ``safe_threshold``;
+    among candidates the one with the most progress wins, except that a
+    candidate within ``progress_margin_m`` of it that is safer by more than
+    ``safety_margin`` takes its place. With no candidate, the safest move wins.
+    Ties go to STRAIGHT, then LEFT, then RIGHT.
+
+    Attributes:
+        safe_threshold: smallest safety probability of a candidate, 0..1.
+        progress_margin_m: progress differences below this count as ties, metres.
+        safety_margin: how much safer a near-tie must be to win, 0..1.
+    """
+
+    safe_threshold: float = 0.5
+    progress_margin_m: float = 0.05
+    safety_margin: float = 0.05
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.safe_threshold <= 1.0:
+            raise ModelError(f"safe_threshold must be in 0..1, got {self.safe_threshold!r}")
+        for name in ("progress_margin_m", "safety_margin"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ModelError(f"{name} must be finite and >= 0, got {value!r}")
+
+    def to_dict(self) -> dict[str, float]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, raw: Any) -> DecisionRule:
+        if raw is None:
+            return cls()
+        if not isinstance(raw, dict):
+            raise ModelError("model.json: 'decision_rule' must be an object")
+        try:
+            return cls(**{k: float(v) for k, v in raw.items()})
+        except TypeError as exc:
+            raise ModelError(f"model.json: bad 'decision_rule': {exc}") from None
+
+    def choose(
+        self,
+        outputs: NDArray,
+        factors: NDArray | None = None,
+        allowed: NDArray | None = None,
+    ) -> NDArray[np.int64]:
+        """Move indices (0..2) for outputs (n, 6) ``[p_safe x 3, progress x 3]``.
+
+        ``factors`` (n, 3), the output bias, scales each move's safety probability
+        before the rule is applied (the paper's table steers the same way);
+        ``allowed`` (n, 3) booleans rules moves out (a safety shield's veto).
+        """
+        out = np.asarray(outputs, dtype=np.float64).reshape(-1, 2 * len(CLASSES))
+        safe, progress = out[:, :3], out[:, 3:]
+        if factors is not None:
+            safe = safe * np.asarray(factors, dtype=np.float64).reshape(-1, 3)
+        if allowed is not None:
+            mask = np.asarray(allowed, dtype=bool).reshape(-1, 3)
+            safe = np.where(mask, safe, -np.inf)
+        candidate = safe >= self.safe_threshold
+        score = np.where(candidate, progress, -np.inf)
+        best = np.argmax(score, axis=1)
+        rows = np.arange(len(out))
+        top = score[rows, best]
+        # Near-ties in progress: the clearly safer one.
+        near = candidate & (score >= top[:, None] - self.progress_margin_m)
+        safer = np.where(near, safe, -np.inf)
+        alt = np.argmax(safer, axis=1)
+        take_alt = safer[rows, alt] > safe[rows, best] + self.safety_margin
+        choice = np.where(take_alt, alt, best)
+        none = ~candidate.any(axis=1)
+        return np.where(none, np.argmax(safe, axis=1), choice).astype(np.int64)

@@ -25,6 +25,7 @@ from selfnav.model.spec import (
     CLASSES,
     MODEL_FORMAT,
     PIXEL_MAPPING,
+    DecisionRule,
     ModelError,
     ModelSpec,
     parse_format,
@@ -53,6 +54,11 @@ class Model:
     def numpy_net(self) -> NumpyCNN:
         """The torch-free forward pass for these weights."""
         return NumpyCNN(self.spec, self.tensors)
+
+    @property
+    def decision_rule(self) -> DecisionRule:
+        """A multi-label model's decision rule (``model.json``'s, else the default)."""
+        return DecisionRule.from_dict(self.metadata.get("decision_rule"))
 
 
 def _sha256(path: Path) -> str:

@@ -11,7 +11,7 @@ import torch
 from numpy.typing import NDArray
 from torch import nn
 
-from selfnav.model.spec import BN_EPS, CHANNELS, CLASSES, ModelSpec
+from selfnav.model.spec import BN_EPS, CHANNELS, ModelSpec
 
 
 class SelfNavCNN(nn.Module):
@@ -33,7 +33,7 @@ class SelfNavCNN(nn.Module):
         self.pool2 = nn.MaxPool2d((1, 2))
         self.conv3 = nn.Conv2d(c2, c3, (k3, 3), padding=(k3 // 2, 1))
         self.bn3 = nn.BatchNorm2d(c3, eps=BN_EPS)
-        self.fc = nn.Linear(c3 * spec.pooled_widths()[1], len(CLASSES))
+        self.fc = nn.Linear(c3 * spec.pooled_widths()[1], spec.outputs)
         for layer in (self.conv1, self.conv2, self.conv3, self.fc):
             nn.init.xavier_uniform_(layer.weight)  # MATLAB's default 'glorot'
             if layer.bias is not None:
@@ -50,6 +50,13 @@ class SelfNavCNN(nn.Module):
         x = self.pool2(torch.relu(self.bn2(self.conv2(x))))
         x = torch.relu(self.bn3(self.conv3(x)))
         return self.fc(x.flatten(1))
+
+    def outputs(self, images: torch.Tensor) -> torch.Tensor:
+        """The head's outputs as :meth:`selfnav.model.NumpyCNN.outputs` gives them."""
+        z = self(images)
+        if self.spec.heads == "softmax":
+            return torch.softmax(z, dim=-1)
+        return torch.cat((torch.sigmoid(z[:, :3]), z[:, 3:]), dim=1)
 
     def tensors(self) -> dict[str, NDArray[np.float32]]:
         """The stored tensors (see ``ModelSpec.tensor_shapes``) as float32 numpy arrays."""

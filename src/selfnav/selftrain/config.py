@@ -1,0 +1,126 @@
+"""What a self-training run does: rounds, horizon, worlds, states, training, evaluation.
+
+Two profiles: ``quick`` (under 10 minutes on 2 cores) and ``full`` (under 30).
+Everything a run's result depends on is in :class:`SelfTrainConfig`, written into
+``selftrain.json``; resuming refuses a directory made with another config.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, replace
+from typing import Any
+
+from selfnav.model.spec import DecisionRule
+from selfnav.training import TrainConfig
+from selfnav.worldgen import LAYOUTS
+
+#: Training worlds are generated with seeds from here on: far from the default arena
+#: (0) and from the evaluation's unseen worlds (1000 + k), so none is ever trained on.
+TRAIN_WORLD_SEED = 100_000
+#: The world each round is scored on (a generated arena no evaluation uses).
+VALIDATION_WORLD_SEED = 50_000
+
+
+@dataclass(frozen=True)
+class SelfTrainConfig:
+    """One self-training run.
+
+    Attributes:
+        rounds: ``K``: round 0 labels states of a random walk; round k >= 1 those the
+            network of round k - 1 visits.
+        horizon: ``H`` of the branching labels.
+        seed: seeds worlds, driving and training.
+        image: ``2x67`` (compass row and lidar) or ``1x67``.
+        worlds_per_round: generated worlds per round (one chunk each), layout kinds
+            in turn from ``layouts``.
+        states_per_world: decisions driven (and labelled) in each.
+        layouts: world kinds trained on (:data:`selfnav.worldgen.LAYOUTS`).
+        epsilon: share of random moves while the network drives.
+        random_episode: moves per random-walk episode in round 0 (from random poses).
+        policy_starts: ``zones`` or ``anywhere``: where a driven robot starts again.
+        train: the training settings (a fresh network each round, on every round's data).
+        rule: the decision rule written into the model.
+        eval_seeds, eval_decisions: each round's score on the validation world.
+    """
+
+    rounds: int = 3
+    horizon: int = 5
+    seed: int = 0
+    image: str = "2x67"
+    worlds_per_round: int = 12
+    states_per_world: int = 12_000
+    layouts: tuple[str, ...] = tuple(LAYOUTS)
+    epsilon: float = 0.1
+    random_episode: int = 30
+    policy_starts: str = "zones"
+    train: TrainConfig = field(
+        default_factory=lambda: TrainConfig(
+            learning_rate=2e-3,
+            epochs=8,
+            batch_size=256,
+            optimizer="adam",
+            validation_fraction=0.1,
+        )
+    )
+    rule: DecisionRule = field(default_factory=lambda: DecisionRule(safe_threshold=0.95))
+    eval_seeds: int = 2
+    eval_decisions: int = 3000
+
+    def __post_init__(self) -> None:
+        if self.rounds < 1:
+            raise ValueError(f"rounds must be >= 1, got {self.rounds}")
+        if not 1 <= self.horizon <= 12:
+            raise ValueError(f"horizon must be in 1..12, got {self.horizon}")
+        if self.worlds_per_round < 1 or self.states_per_world < 100:
+            raise ValueError("need worlds_per_round >= 1 and states_per_world >= 100")
+        unknown = [k for k in self.layouts if k not in LAYOUTS]
+        if unknown or not self.layouts:
+            raise ValueError(f"layouts: unknown or none {unknown}: expected {list(LAYOUTS)}")
+        if not 0.0 <= self.epsilon <= 1.0:
+            raise ValueError(f"epsilon must be in 0..1, got {self.epsilon}")
+        if self.image not in ("1x67", "2x67"):
+            raise ValueError(f"image must be 1x67 or 2x67, got {self.image!r}")
+        if self.eval_seeds < 1 or self.eval_decisions < 1:
+            raise ValueError("eval_seeds and eval_decisions must be >= 1")
+
+    def with_seed(self, seed: int) -> SelfTrainConfig:
+        """The same run with another seed (the training seed follows it)."""
+        return replace(self, seed=int(seed), train=replace(self.train, seed=int(seed)))
+
+    def to_dict(self) -> dict[str, Any]:
+        out = asdict(self)
+        out["layouts"] = list(self.layouts)
+        return out
+
+    def world_of(self, round_index: int, world_index: int) -> tuple[str, int]:
+        """Layout kind and generator seed of one round's world."""
+        kind = self.layouts[world_index % len(self.layouts)]
+        seed = TRAIN_WORLD_SEED + 10_000 * self.seed + 100 * round_index + world_index
+        return kind, seed
+
+
+PROFILES = {
+    "quick": SelfTrainConfig(
+        rounds=2,
+        worlds_per_round=8,
+        states_per_world=10_000,
+        train=TrainConfig(
+            learning_rate=2e-3, epochs=6, batch_size=256, optimizer="adam", validation_fraction=0.1
+        ),
+        eval_seeds=2,
+        eval_decisions=2000,
+    ),
+    "full": SelfTrainConfig(),
+}
+
+
+def profile(name: str, **overrides: Any) -> SelfTrainConfig:
+    """A named profile with some fields replaced (``None`` values ignored)."""
+    if name not in PROFILES:
+        raise ValueError(
+            f"unknown selftrain profile {name!r}: expected one of {', '.join(PROFILES)}"
+        )
+    config = PROFILES[name]
+    seed = overrides.pop("seed", None)
+    config = replace(config, **{k: v for k, v in overrides.items() if v is not None})
+    return config.with_seed(seed) if seed is not None else config.with_seed(config.seed)

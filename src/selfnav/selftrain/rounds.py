@@ -1,0 +1,375 @@
+"""Self-improvement rounds: drive, label what was visited by branching, retrain; K times.
+
+Round 0 walks at random from random free poses (broad coverage, no network yet);
+round k >= 1 drives the network of round k - 1, with a share ``epsilon`` of
+random moves, from the start zones. Each round drives in its own generated
+worlds (layout kinds in turn, seeds from :data:`~selfnav.selftrain.config.TRAIN_WORLD_SEED`,
+never an evaluation world), labels every visited state with
+:class:`~selfnav.collection.branching.BranchingLabeller` (the robot's own
+simulated trials: no human, no planner at run time) and stores them as
+``selfnav-records/2`` shards, one per world. A fresh multi-label network is then
+trained on every round's states so far (the data only grows, as in DAgger) and
+scored on a validation world.
+
+Layout of ``OUT`` (also a model directory: the last round's network)::
+
+    OUT/model.json, weights.safetensors, curves.csv   the final network
+    OUT/selftrain.json                                per round: states, labels,
+                                                      training curve, evaluation
+    OUT/timings.json                                  wall times (not in selftrain.json,
+                                                      so equal seeds give equal files)
+    OUT/data/round-KK/part-WWWW.parquet               labelled records
+    OUT/rounds/round-KK/                              each round's network, round.json
+
+Resumable like ``collect``: finished shards and rounds are kept, the rest redone;
+the same seed gives the same shards, networks and ``selftrain.json`` with any
+number of workers (each world is one seeded chunk; training is single-threaded
+and deterministic).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import time
+from collections.abc import Callable
+from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+
+from selfnav import records
+from selfnav.collection.branching import BranchingLabeller
+from selfnav.collection.job import _context, _import_ray
+from selfnav.collection.kernels import Arena
+from selfnav.datasets import LabelledSet, labelled_set
+from selfnav.model.spec import ModelSpec
+from selfnav.selftrain.config import VALIDATION_WORLD_SEED, SelfTrainConfig
+from selfnav.selftrain.driving import drive
+from selfnav.worldgen import generate_layout
+
+SELFTRAIN_FORMAT = "selfnav-selftrain/1"
+REPORT_FILE = "selftrain.json"
+CONFIG_FILE = "_selftrain_config.json"
+BACKENDS = ("local", "ray")
+_MODEL_FILES = ("model.json", "weights.safetensors", "curves.csv")
+
+
+def chunk_rng(seed: int, round_index: int, world_index: int) -> np.random.Generator:
+    """The generator of one round's world: a child of ``SeedSequence(seed)``."""
+    sequence = np.random.SeedSequence(seed, spawn_key=(round_index, world_index))
+    return np.random.Generator(np.random.PCG64(sequence))
+
+
+def label_chunk(
+    config: SelfTrainConfig, round_index: int, world_index: int, policy_dir: str | None
+) -> tuple[pa.Table, dict[str, Any]]:
+    """Drive one world, label every state visited; the records and a few counts."""
+    kind, world_seed = config.world_of(round_index, world_index)
+    world = generate_layout(kind, world_seed)
+    rng = chunk_rng(config.seed, round_index, world_index)
+    rows = int(config.image[0])
+    if policy_dir is None:
+        visits = drive(
+            world,
+            None,
+            config.states_per_world,
+            rng,
+            rows=rows,
+            starts="anywhere",
+            max_episode=config.random_episode,
+        )
+    else:
+        from selfnav.controllers.cnn import CNNController
+
+        policy = CNNController(policy_dir).decide_images
+        visits = drive(
+            world,
+            policy,
+            config.states_per_world,
+            rng,
+            rows=rows,
+            epsilon=config.epsilon,
+            starts=config.policy_starts,
+        )
+    labels = BranchingLabeller(Arena.build(world), config.horizon).label(visits.poses)
+    taken = visits.decisions.astype(np.intp) - 1
+    good = labels.safe[np.arange(len(taken)), taken]
+    table = records.decision_table(
+        visits.ranges,
+        visits.poses,
+        visits.bearings_deg,
+        visits.decisions,
+        good,
+        goal_bearing_deg=0.0,
+        source="policy",
+        world_id=world.world_id,
+        seed=config.seed,
+        episodes=visits.episodes,
+        steps=visits.steps,
+        safe=labels.safe,
+        progress_m=labels.progress_m,
+        horizon=config.horizon,
+    )
+    stats = {
+        "round": round_index,
+        "world": world_index,
+        "layout": kind,
+        "world_seed": world_seed,
+        "world_id": world.world_id,
+        "states": len(taken),
+        "safe": labels.safe.sum(axis=0).tolist(),
+        "no_safe_move": int((~labels.safe.any(axis=1)).sum()),
+        "taken_safe": int(good.sum()),
+        "collisions": visits.collisions,
+        "arrivals": visits.arrivals,
+    }
+    return table, stats
+
+
+def _chunk_job(args: tuple) -> tuple[pa.Table, dict[str, Any]]:
+    config, round_index, world_index, policy_dir = args
+    import numba
+
+    numba.set_num_threads(1)
+    return label_chunk(config, round_index, world_index, policy_dir)
+
+
+def _shard_name(world_index: int) -> str:
+    return f"part-{world_index:04d}"
+
+
+def _map_chunks(
+    jobs: list[tuple], workers: int, backend: str, done: Callable[[pa.Table, dict], None]
+) -> None:
+    """Run chunk jobs here, in worker processes or on Ray; ``done`` gets each result."""
+    if backend == "ray":
+        ray = _import_ray()
+        started_here = not ray.is_initialized()
+        if started_here:
+            ray.init(include_dashboard=False, log_to_driver=False)
+        try:
+            remote = ray.remote(_chunk_job)
+            pending = [remote.remote(job) for job in jobs]
+            while pending:
+                ready, pending = ray.wait(pending, num_returns=1)
+                for ref in ready:
+                    done(*ray.get(ref))
+        finally:
+            if started_here:
+                ray.shutdown()
+    elif workers > 1 and len(jobs) > 1:
+        with ProcessPoolExecutor(min(workers, len(jobs)), mp_context=_context()) as pool:
+            pending = {pool.submit(_chunk_job, job) for job in jobs}
+            while pending:
+                complete, pending = wait(pending, return_when=FIRST_EXCEPTION)
+                for future in complete:
+                    done(*future.result())
+    else:
+        for job in jobs:
+            done(*label_chunk(*job))
+
+
+def _training_set(out: Path, upto: int, config: SelfTrainConfig) -> LabelledSet:
+    """All rounds' records up to ``upto``, rendered shard by shard (bounded memory)."""
+    parts = []
+    for k in range(upto + 1):
+        for _, table in records.iter_shards(out / "data" / f"round-{k:02d}"):
+            parts.append(labelled_set(table, rows=int(config.image[0]), seed=0))
+    images = np.concatenate([p.images for p in parts])
+    safe = np.concatenate([p.safe for p in parts])
+    regret = np.concatenate([p.regret_m for p in parts])
+    order = np.random.default_rng(config.seed).permutation(len(safe))
+    summary = {
+        "kind": "branching",
+        "rounds": upto + 1,
+        "images": int(len(safe)),
+        "safe_share": [round(float(v), 4) for v in safe.mean(axis=0)],
+        "no_safe_move": int((~safe.any(axis=1)).sum()),
+        "horizon": config.horizon,
+    }
+    return LabelledSet(images[order], safe[order], regret[order], summary)
+
+
+def _per_epoch(curves: list[dict]) -> list[dict[str, Any]]:
+    """The training curve per epoch: mean training loss/accuracy, validation figures."""
+    out = []
+    for epoch in sorted({int(c["epoch"]) for c in curves}):
+        rows = [c for c in curves if int(c["epoch"]) == epoch]
+        val = [c for c in rows if c["val_loss"] is not None]
+        out.append(
+            {
+                "epoch": epoch,
+                "train_loss": round(float(np.mean([c["train_loss"] for c in rows])), 6),
+                "train_accuracy": round(float(np.mean([c["train_accuracy"] for c in rows])), 6),
+                "val_loss": round(float(val[-1]["val_loss"]), 6) if val else None,
+                "val_accuracy": round(float(val[-1]["val_accuracy"]), 6) if val else None,
+            }
+        )
+    return out
+
+
+def _score(model_dir: Path, config: SelfTrainConfig, workers: int) -> dict[str, Any]:
+    from selfnav.evaluation import evaluate
+
+    world = generate_layout("arena", VALIDATION_WORLD_SEED)
+    e = evaluate(
+        str(model_dir),
+        world,
+        seeds=config.eval_seeds,
+        decisions=config.eval_decisions,
+        workers=workers,
+    )
+    report = e.report()
+    keys = ("direction", "north_time", "collision_avoidance", "success_rate", "spl")
+    out: dict[str, Any] = {"world_id": world.world_id}
+    out.update({k: report[k] for k in keys})
+    out.update({k: report[k] for k in ("goal_arrivals", "collisions", "total_decisions")})
+    return out
+
+
+def _check_or_write_config(out: Path, config: SelfTrainConfig, resume: bool) -> None:
+    path = out / CONFIG_FILE
+    wanted = json.dumps(config.to_dict(), sort_keys=True, indent=1)
+    if path.exists():
+        if not resume:
+            raise ValueError(f"{out}: already holds a selftrain run; pass --resume to carry on")
+        if path.read_text() != wanted:
+            raise ValueError(f"{out}: made with another selftrain config; use a new --out")
+        return
+    if out.exists() and any(out.iterdir()):
+        raise ValueError(f"{out}: exists and is not a selftrain run; use a new --out")
+    out.mkdir(parents=True, exist_ok=True)
+    tmp = out / f".{CONFIG_FILE}.tmp-{os.getpid()}"
+    tmp.write_text(wanted)
+    os.replace(tmp, path)
+
+
+def _write_json(path: Path, data: Any) -> None:
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    tmp.write_text(json.dumps(data, indent=1) + "\n")
+    os.replace(tmp, path)
+
+
+def selftrain(
+    out: str | Path,
+    config: SelfTrainConfig,
+    workers: int = 1,
+    backend: str = "local",
+    resume: bool = False,
+    progress: bool = False,
+) -> dict[str, Any]:
+    """Run (or finish) the rounds into ``out``; returns what ``selftrain.json`` holds."""
+    from tqdm.auto import tqdm
+
+    from selfnav.model.store import save_model
+    from selfnav.training import train, write_curves_csv
+
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    if backend == "ray":
+        _import_ray()  # before anything is written
+    out = Path(out)
+    _check_or_write_config(out, config, resume)
+    spec = ModelSpec.from_image_type(config.image, heads="multilabel")
+    timings: dict[str, float] = {}
+    rounds: list[dict[str, Any]] = []
+    started = time.perf_counter()
+    policy: str | None = None
+    for k in range(config.rounds):
+        round_dir = out / "rounds" / f"round-{k:02d}"
+        data_dir = out / "data" / f"round-{k:02d}"
+        summary_path = round_dir / "round.json"
+        if summary_path.exists():
+            rounds.append(json.loads(summary_path.read_text()))
+            policy = str(round_dir)
+            continue
+        t0 = time.perf_counter()
+        data_dir.mkdir(parents=True, exist_ok=True)
+        records.remove_partial_files(data_dir)
+        have = {p.stem for p in records.list_shards(data_dir)}
+        todo = [w for w in range(config.worlds_per_round) if _shard_name(w) not in have]
+        bar = tqdm(
+            total=config.worlds_per_round * config.states_per_world,
+            initial=(config.worlds_per_round - len(todo)) * config.states_per_world,
+            desc=f"round {k}: driving and labelling",
+            unit="state",
+            disable=not progress,
+            mininterval=0.5,
+        )
+
+        def done(table: pa.Table, stats: dict, data_dir: Path = data_dir, bar=bar) -> None:
+            records.write_shard(data_dir, table, _shard_name(stats["world"]), stats=stats)
+            bar.update(stats["states"])
+
+        jobs = [(config, k, w, policy) for w in todo]
+        _map_chunks(jobs, workers, backend, done)
+        bar.close()
+        chunks = [records.shard_stats(p) for p in records.list_shards(data_dir)]
+        timings[f"round {k} data s"] = round(time.perf_counter() - t0, 2)
+        t0 = time.perf_counter()
+        data = _training_set(out, k, config)
+        result = train(data, spec, config.train, progress=progress)
+        timings[f"round {k} training s"] = round(time.perf_counter() - t0, 2)
+        if round_dir.exists():
+            shutil.rmtree(round_dir)
+        meta = {
+            "seed": config.seed,
+            "decision_rule": config.rule.to_dict(),
+            "training": {**result.summary, "set": data.summary},
+            "selftrain": {"round": k, "config": config.to_dict()},
+        }
+        tmp_dir = round_dir.with_name(f".{round_dir.name}.tmp")
+        if tmp_dir.exists():
+            shutil.rmtree(tmp_dir)
+        save_model(tmp_dir, spec, result.tensors, meta)
+        write_curves_csv(result.curves, tmp_dir / "curves.csv")
+        t0 = time.perf_counter()
+        evaluation = _score(tmp_dir, config, workers)
+        timings[f"round {k} evaluation s"] = round(time.perf_counter() - t0, 2)
+        training = {k2: v for k2, v in result.summary.items() if k2 != "seconds"}
+        summary = {
+            "round": k,
+            "policy": "random walk" if policy is None else f"round {k - 1} network",
+            "states": int(sum(c["states"] for c in chunks)),
+            "training_states": len(data),
+            "labels": {
+                "safe": [int(sum(c["safe"][m] for c in chunks)) for m in range(3)],
+                "no_safe_move": int(sum(c["no_safe_move"] for c in chunks)),
+                "taken_safe": int(sum(c["taken_safe"] for c in chunks)),
+            },
+            "driving": {
+                "collisions": int(sum(c["collisions"] for c in chunks)),
+                "arrivals": int(sum(c["arrivals"] for c in chunks)),
+            },
+            "worlds": [
+                {key: c[key] for key in ("layout", "world_seed", "world_id", "states")}
+                for c in chunks
+            ],
+            "training": training,
+            "curve": _per_epoch(result.curves),
+            "evaluation": evaluation,
+        }
+        _write_json(tmp_dir / "round.json", summary)
+        os.replace(tmp_dir, round_dir)
+        rounds.append(summary)
+        policy = str(round_dir)
+    assert policy is not None
+    for name in _MODEL_FILES:
+        shutil.copyfile(Path(policy) / name, out / f".{name}.tmp")
+        os.replace(out / f".{name}.tmp", out / name)
+    report = {
+        "format": SELFTRAIN_FORMAT,
+        "config": config.to_dict(),
+        "rounds": rounds,
+        "final": rounds[-1]["evaluation"],
+    }
+    _write_json(out / REPORT_FILE, report)
+    timings["total s (this invocation)"] = round(time.perf_counter() - started, 2)
+    _write_json(out / "timings.json", timings)
+    return report

@@ -1,0 +1,1 @@
+"""Pictures (being moved here from the package root, see LAYOUT.md)."""

@@ -7,8 +7,10 @@
 
 Options go to the controller's constructor (``output_bias=0.1`` for a model,
 ``seed=3`` for ``random``, ``sim=...`` for ``expert``, which plans with the
-simulator's privileged view of the world). Modules are imported on first use,
-so naming one controller never pays for the others.
+simulator's privileged view of the world). ``shield=True`` puts any controller
+behind the scan-based safety shield (:mod:`selfnav.controllers.shield`).
+Modules are imported on first use, so naming one controller never pays for the
+others.
 """
 
 from __future__ import annotations
@@ -81,6 +83,10 @@ def load_controller(name_or_path: str | Path, **options: Any) -> Controller:
             the controller does not take. :class:`selfnav.model.ModelError` (a
             ``ValueError``) for a model directory that cannot be used.
     """
+    if options.pop("shield", False):
+        from selfnav.controllers.shield import ShieldedController
+
+        return ShieldedController(load_controller(name_or_path, **options))
     key = str(name_or_path)
     factory = CONTROLLERS.get(key.strip().lower()) if isinstance(name_or_path, str) else None
     if factory is None:

@@ -43,12 +43,12 @@ class SelfTrainConfig:
         eval_seeds, eval_decisions: each round's score on the validation world.
     """
 
-    rounds: int = 3
+    rounds: int = 4
     horizon: int = 5
     seed: int = 0
     image: str = "2x67"
     worlds_per_round: int = 12
-    states_per_world: int = 12_000
+    states_per_world: int = 15_000
     layouts: tuple[str, ...] = tuple(LAYOUTS)
     epsilon: float = 0.1
     random_episode: int = 30
@@ -62,8 +62,8 @@ class SelfTrainConfig:
             validation_fraction=0.1,
         )
     )
-    rule: DecisionRule = field(default_factory=lambda: DecisionRule(safe_threshold=0.95))
-    eval_seeds: int = 2
+    rule: DecisionRule = field(default_factory=lambda: DecisionRule(safe_threshold=0.98))
+    eval_seeds: int = 3
     eval_decisions: int = 3000
 
     def __post_init__(self) -> None:
@@ -102,8 +102,8 @@ class SelfTrainConfig:
 PROFILES = {
     "quick": SelfTrainConfig(
         rounds=2,
-        worlds_per_round=8,
-        states_per_world=10_000,
+        worlds_per_round=12,
+        states_per_world=12_000,
         train=TrainConfig(
             learning_rate=2e-3, epochs=6, batch_size=256, optimizer="adam", validation_fraction=0.1
         ),

@@ -1,0 +1,162 @@
+"""Multi-label heads, the decision rule, and ``selfnav selftrain`` end to end on tiny budgets."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from selfnav import World, load_controller
+from selfnav.cli import main
+from selfnav.collection.branching import BranchingLabeller
+from selfnav.collection.kernels import Arena
+from selfnav.controllers.cnn import CNNController
+from selfnav.datasets import LabelledSet, regret
+from selfnav.images import scan_to_image
+from selfnav.model.spec import DecisionRule, ModelError, ModelSpec
+from selfnav.model.store import load_model, save_model
+from selfnav.selftrain.config import SelfTrainConfig, profile
+from selfnav.selftrain.driving import drive
+from selfnav.selftrain.rounds import selftrain
+from selfnav.training import TrainConfig, train
+
+TINY_TRAIN = TrainConfig(
+    learning_rate=2e-3, epochs=1, batch_size=64, optimizer="adam", validation_fraction=0.1
+)
+
+
+def _tiny(**fields) -> SelfTrainConfig:
+    base = SelfTrainConfig(
+        rounds=2,
+        worlds_per_round=2,
+        states_per_world=300,
+        train=TINY_TRAIN,
+        eval_seeds=1,
+        eval_decisions=200,
+    )
+    return replace(base, **fields)
+
+
+@pytest.fixture(scope="module")
+def labelled():
+    world = World.generate(seed=7)
+    visits = drive(world, None, 3000, np.random.default_rng(0), starts="anywhere")
+    labels = BranchingLabeller(Arena.build(world), 3).label(visits.poses)
+    images = scan_to_image(visits.ranges, visits.bearings_deg, 0.0, rows=2)
+    return LabelledSet(images, labels.safe, regret(labels.progress_m))
+
+
+@pytest.fixture(scope="module")
+def multilabel_model(tmp_path_factory, labelled):
+    spec = ModelSpec(rows=2, heads="multilabel")
+    result = train(labelled, spec, replace(TINY_TRAIN, epochs=3))
+    rule = DecisionRule(safe_threshold=0.5)
+    return save_model(
+        tmp_path_factory.mktemp("ml") / "m", spec, result.tensors, {"decision_rule": rule.to_dict()}
+    )
+
+
+def test_regret_is_zero_for_the_best_safe_move_and_nan_where_unsafe():
+    r = regret(np.array([[1.0, np.nan, 0.5], [np.nan] * 3]))
+    np.testing.assert_allclose(r[0], [0.0, np.nan, -0.5])
+    assert np.isnan(r[1]).all()
+
+
+def test_decision_rule_takes_the_safest_move_that_makes_progress():
+    rule = DecisionRule(safe_threshold=0.9, progress_margin_m=0.05, safety_margin=0.05)
+    outputs = np.array(
+        [
+            [0.99, 0.95, 0.99, 0.0, -0.5, -0.1],  # straight: safe and best
+            [0.50, 0.95, 0.99, 0.0, -0.5, -0.1],  # straight unsure: best of the others
+            [0.91, 0.99, 0.2, 0.0, -0.03, 0.0],  # a near-tie that is much safer wins
+            [0.2, 0.3, 0.1, 0.0, 0.0, 0.0],  # nothing safe enough: the safest
+        ]
+    )
+    assert rule.choose(outputs).tolist() == [0, 2, 1, 1]
+    # A veto rules moves out; bias factors scale safety.
+    assert rule.choose(outputs[:1], allowed=np.array([[False, True, True]])).tolist() == [2]
+    with pytest.raises(ModelError, match="safe_threshold"):
+        DecisionRule(safe_threshold=2.0)
+
+
+def test_multilabel_model_gives_the_same_decisions_in_numpy_torch_and_onnx(
+    tmp_path, multilabel_model, labelled
+):
+    onnx_path = tmp_path / "m.onnx"
+    assert main(["export", str(multilabel_model), "--onnx", str(onnx_path)]) == 0
+    images = labelled.images[:500]
+    outs, decisions = {}, {}
+    for backend, where in (("numpy", multilabel_model), ("torch", multilabel_model)):
+        c = CNNController(where, backend=backend)
+        outs[backend] = np.asarray(c._outputs(images))
+        decisions[backend] = c.decide_images(images)
+    onnx = CNNController(onnx_path)
+    assert onnx.backend == "onnx" and onnx.decision_rule == DecisionRule(safe_threshold=0.5)
+    outs["onnx"], decisions["onnx"] = np.asarray(onnx._outputs(images)), onnx.decide_images(images)
+    for other in ("torch", "onnx"):
+        np.testing.assert_allclose(outs[other], outs["numpy"], atol=2e-5)
+        np.testing.assert_array_equal(decisions[other], decisions["numpy"])
+    assert outs["numpy"].shape == (500, 6)
+    assert len(set(decisions["numpy"].tolist())) > 1
+
+
+def test_old_softmax_model_json_without_heads_still_loads(multilabel_model, tmp_path):
+    meta = json.loads((multilabel_model / "model.json").read_text())
+    assert meta["image"]["heads"] == "multilabel"
+    del meta["image"]["heads"]
+    assert ModelSpec.from_dict(meta["image"]).heads == "softmax"
+
+
+def test_selftrain_cli_writes_a_loadable_exportable_model(tmp_path, capsys):
+    out = tmp_path / "model"
+    args = ["selftrain", "--out", str(out), "--rounds", "2", "--worlds", "2", "--states", "300"]
+    assert main([*args, "--epochs", "1", "--quiet"]) == 0
+    report = json.loads((out / "selftrain.json").read_text())
+    assert [r["round"] for r in report["rounds"]] == [0, 1]
+    first = report["rounds"][0]
+    assert first["states"] == 600 and first["policy"] == "random walk"
+    assert report["rounds"][1]["training_states"] == 1200
+    for key in ("success_rate", "direction", "collision_avoidance", "spl"):
+        assert key in first["evaluation"]
+    assert first["curve"][0]["epoch"] == 1
+    assert (out / "rounds.png").stat().st_size > 1000
+    assert load_model(out).spec.heads == "multilabel"
+    assert load_controller(str(out)).decide(np.full(667, np.inf), 0.0) is not None
+    assert main(["export", str(out), "--onnx", str(tmp_path / "m.onnx")]) == 0
+    # The run is in place: a second start without --resume is refused in one line.
+    assert main(args) == 2
+    assert "--resume" in capsys.readouterr().err
+
+
+def test_same_seed_same_model_and_report_with_one_or_two_workers_and_after_resume(tmp_path):
+    config = _tiny()
+    one = selftrain(tmp_path / "one", config, workers=1)
+    two = selftrain(tmp_path / "two", config, workers=2)
+    assert one == two
+    for name in ("weights.safetensors", "selftrain.json"):
+        assert (tmp_path / "one" / name).read_bytes() == (tmp_path / "two" / name).read_bytes()
+    # Interrupt: lose the last round and one of its shards, then resume.
+    import shutil
+
+    shutil.rmtree(tmp_path / "two" / "rounds" / "round-01")
+    (tmp_path / "two" / "data" / "round-01" / "part-0001.parquet").unlink()
+    again = selftrain(tmp_path / "two", config, workers=1, resume=True)
+    assert again == one
+    a = (tmp_path / "one" / "weights.safetensors").read_bytes()
+    assert (tmp_path / "two" / "weights.safetensors").read_bytes() == a
+    other = selftrain(tmp_path / "seed1", config.with_seed(1), workers=1)
+    assert other["rounds"][0]["labels"] != one["rounds"][0]["labels"]
+
+
+def test_resume_with_another_config_and_bad_options_are_refused(tmp_path):
+    selftrain(tmp_path / "a", _tiny(rounds=1), workers=1)
+    with pytest.raises(ValueError, match="another selftrain config"):
+        selftrain(tmp_path / "a", _tiny(rounds=1, horizon=3), resume=True)
+    with pytest.raises(ValueError, match="unknown selftrain profile"):
+        profile("huge")
+    with pytest.raises(ValueError, match="layouts"):
+        _tiny(layouts=("mars",))
+    with pytest.raises(ValueError, match="backend"):
+        selftrain(tmp_path / "b", _tiny(), backend="slurm")

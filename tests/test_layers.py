@@ -33,6 +33,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("controllers", ("selfnav.controllers",)),
     ("collection", ("selfnav.collection",)),
     ("evaluation", ("selfnav.evaluation",)),
+    ("selftrain", ("selfnav.selftrain",)),
     ("viz", ("selfnav.viz",)),
     ("reproduce", ("selfnav.reproduce",)),
     ("robot adapters", ("selfnav.envs", "selfnav.ros")),

@@ -33,6 +33,9 @@ class ArenaConfig:
         min_gap_m: smallest edge-to-edge gap between boxes, and to the walls.
         max_neighbour_m: every box has a box or wall within this gap, metres.
         rotated: give boxes random yaws (the paper's are axis-aligned).
+        n_walls: how many of the boxes are long wall segments (placed first), 0 in the paper.
+        wall_length_m: ``(min, max)`` length of a wall segment, metres.
+        wall_thickness_m: thickness of a wall segment, metres.
         n_zones: number of start zones; the first sits south-centre.
         zone_radius_m: start-zone radius, metres.
         zone_margin_m: extra box-free margin around each start zone, metres.
@@ -47,6 +50,9 @@ class ArenaConfig:
     min_gap_m: float = 1.0
     max_neighbour_m: float = 5.0
     rotated: bool = False
+    n_walls: int = 0
+    wall_length_m: tuple[float, float] = (3.0, 8.0)
+    wall_thickness_m: float = 0.2
     n_zones: int = 10
     zone_radius_m: float = 1.0
     zone_margin_m: float = 0.5
@@ -59,6 +65,11 @@ class ArenaConfig:
             raise ValueError("ArenaConfig: need 0 < min_side_m <= max_side_m")
         if self.n_boxes < 0 or self.n_zones < 1:
             raise ValueError("ArenaConfig: need n_boxes >= 0 and n_zones >= 1")
+        if not 0 <= self.n_walls <= self.n_boxes:
+            raise ValueError("ArenaConfig: need 0 <= n_walls <= n_boxes")
+        lo, hi = self.wall_length_m
+        if not 0 < self.wall_thickness_m <= lo <= hi:
+            raise ValueError("ArenaConfig: need 0 < wall_thickness_m <= wall_length_m[0] <= [1]")
         inner = self.width_m - 2 * (self.zone_radius_m + 1.0)
         if inner < 0 or self.length_m < 4 * self.zone_radius_m:
             raise ValueError("ArenaConfig: arena too small for its start zones")
@@ -129,7 +140,15 @@ def arena_layout(
             rows, polys = _drop_lonely(rows, polys, cfg)
             if len(rows) == cfg.n_boxes:
                 break
-        w, h = (round(float(v), 3) for v in rng.uniform(cfg.min_side_m, cfg.max_side_m, 2))
+        if len(rows) < cfg.n_walls:
+            # A wall segment, along x or y; only drawn when asked, so the paper's arenas
+            # keep their random sequence (and bytes).
+            long = round(float(rng.uniform(*cfg.wall_length_m)), 3)
+            w, h = (
+                (long, cfg.wall_thickness_m) if rng.random() < 0.5 else (cfg.wall_thickness_m, long)
+            )
+        else:
+            w, h = (round(float(v), 3) for v in rng.uniform(cfg.min_side_m, cfg.max_side_m, 2))
         yaw = round(float(rng.uniform(0.0, math.pi / 2)), 4) if cfg.rotated else 0.0
         x = round(float(rng.uniform(0.0, cfg.width_m)), 3)
         y = round(float(rng.uniform(0.0, cfg.length_m)), 3)

@@ -161,11 +161,13 @@ def train(
     spec: ModelSpec,
     config: TrainConfig | None = None,
     progress: bool = False,
+    init: dict[str, np.ndarray] | None = None,
 ) -> TrainResult:
     """Train a fresh network on ``data``; returns weights, per-iteration curves and a summary.
 
     ``data`` is a :class:`TrainingSet` for the paper's softmax head, a
-    :class:`LabelledSet` for a multi-label one (``spec.heads``).
+    :class:`LabelledSet` for a multi-label one (``spec.heads``). ``init``: start
+    from these tensors (a model's, input mean included) instead of fresh weights.
     """
     import torch
     from tqdm.auto import tqdm
@@ -200,7 +202,11 @@ def train(
         x_val, y_val = images[val_idx], labels[val_idx]
         net = SelfNavCNN(spec).to(memory_format=torch.channels_last)  # type: ignore[call-overload]
         with torch.no_grad():
-            net.input_mean.copy_(x_train.float().mean(dim=0))
+            if init is not None:
+                state = {k: torch.from_numpy(np.asarray(v, np.float32)) for k, v in init.items()}
+                net.load_state_dict(state, strict=False)
+            else:
+                net.input_mean.copy_(x_train.float().mean(dim=0))
         # Centre once instead of every batch: forward() would do the same subtraction.
         mean = net.input_mean
         xc_train = x_train.float() - mean

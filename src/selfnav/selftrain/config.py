@@ -38,7 +38,9 @@ class SelfTrainConfig:
         epsilon: share of random moves while the network drives.
         random_episode: moves per random-walk episode in round 0 (from random poses).
         policy_starts: ``zones`` or ``anywhere``: where a driven robot starts again.
-        train: the training settings (a fresh network each round, on every round's data).
+        train: the training settings (round 0: a fresh network).
+        warm_epochs: epochs of rounds k >= 1, which start from round k - 1's network and
+            train on every round's states so far (0: a fresh network, ``train.epochs``).
         rule: the decision rule written into the model.
         eval_seeds, eval_decisions: each round's score on the validation world.
     """
@@ -48,7 +50,7 @@ class SelfTrainConfig:
     seed: int = 0
     image: str = "2x67"
     worlds_per_round: int = 12
-    states_per_world: int = 15_000
+    states_per_world: int = 12_000
     layouts: tuple[str, ...] = tuple(LAYOUTS)
     epsilon: float = 0.1
     random_episode: int = 30
@@ -62,6 +64,7 @@ class SelfTrainConfig:
             validation_fraction=0.1,
         )
     )
+    warm_epochs: int = 3
     rule: DecisionRule = field(default_factory=lambda: DecisionRule(safe_threshold=0.98))
     eval_seeds: int = 3
     eval_decisions: int = 3000
@@ -102,8 +105,8 @@ class SelfTrainConfig:
 PROFILES = {
     "quick": SelfTrainConfig(
         rounds=2,
-        worlds_per_round=12,
-        states_per_world=12_000,
+        worlds_per_round=10,
+        states_per_world=10_000,
         train=TrainConfig(
             learning_rate=2e-3, epochs=6, batch_size=256, optimizer="adam", validation_fraction=0.1
         ),

@@ -8,8 +8,8 @@ never an evaluation world), labels every visited state with
 :class:`~selfnav.collection.branching.BranchingLabeller` (the robot's own
 simulated trials: no human, no planner at run time) and stores them as
 ``selfnav-records/2`` shards, one per world. A fresh multi-label network is then
-trained on every round's states so far (the data only grows, as in DAgger) and
-scored on a validation world.
+trained on every round's states so far (the data only grows, as in DAgger),
+starting from the previous round's weights, and scored on a validation world.
 
 Layout of ``OUT`` (also a model directory: the last round's network)::
 
@@ -35,6 +35,7 @@ import shutil
 import time
 from collections.abc import Callable
 from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -265,7 +266,7 @@ def selftrain(
     """Run (or finish) the rounds into ``out``; returns what ``selftrain.json`` holds."""
     from tqdm.auto import tqdm
 
-    from selfnav.model.store import save_model
+    from selfnav.model.store import load_model, save_model
     from selfnav.training import train, write_curves_csv
 
     if backend not in BACKENDS:
@@ -314,7 +315,11 @@ def selftrain(
         timings[f"round {k} data s"] = round(time.perf_counter() - t0, 2)
         t0 = time.perf_counter()
         data = _training_set(out, k, config)
-        result = train(data, spec, config.train, progress=progress)
+        init, train_config = None, config.train
+        if policy is not None and config.warm_epochs:
+            init = load_model(policy).tensors
+            train_config = replace(config.train, epochs=config.warm_epochs)
+        result = train(data, spec, train_config, progress=progress, init=init)
         timings[f"round {k} training s"] = round(time.perf_counter() - t0, 2)
         if round_dir.exists():
             shutil.rmtree(round_dir)

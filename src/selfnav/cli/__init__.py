@@ -21,6 +21,7 @@ from selfnav.cli import (
     export,
     export_images,
     reproduce,
+    rl,
     scan,
     selftrain,
     stats,
@@ -44,6 +45,7 @@ COMMANDS = (
     export,
     window,
     reproduce,
+    rl,
 )
 
 

@@ -90,9 +90,15 @@ def load_controller(name_or_path: str | Path, **options: Any) -> Controller:
     key = str(name_or_path)
     factory = CONTROLLERS.get(key.strip().lower()) if isinstance(name_or_path, str) else None
     if factory is None:
+        from selfnav.controllers.rl import is_rl_dir
         from selfnav.model.store import is_model_dir
 
-        if is_model_dir(key) or (key.endswith(".onnx") and Path(key).is_file()):
+        if is_rl_dir(key):
+            from selfnav.controllers.rl import RLController
+
+            factory = RLController
+            options = {"model": key, **options}
+        elif is_model_dir(key) or (key.endswith(".onnx") and Path(key).is_file()):
             from selfnav.controllers.cnn import CNNController
 
             factory = CNNController

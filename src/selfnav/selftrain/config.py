@@ -45,7 +45,7 @@ class SelfTrainConfig:
         eval_seeds, eval_decisions: each round's score on the validation world.
     """
 
-    rounds: int = 4
+    rounds: int = 3
     horizon: int = 5
     seed: int = 0
     image: str = "2x67"
@@ -58,13 +58,13 @@ class SelfTrainConfig:
     train: TrainConfig = field(
         default_factory=lambda: TrainConfig(
             learning_rate=2e-3,
-            epochs=8,
+            epochs=5,
             batch_size=256,
             optimizer="adam",
             validation_fraction=0.1,
         )
     )
-    warm_epochs: int = 3
+    warm_epochs: int = 2
     rule: DecisionRule = field(default_factory=lambda: DecisionRule(safe_threshold=0.98))
     eval_seeds: int = 3
     eval_decisions: int = 3000
@@ -105,10 +105,10 @@ class SelfTrainConfig:
 PROFILES = {
     "quick": SelfTrainConfig(
         rounds=2,
-        worlds_per_round=10,
-        states_per_world=10_000,
+        worlds_per_round=8,
+        states_per_world=8_000,
         train=TrainConfig(
-            learning_rate=2e-3, epochs=6, batch_size=256, optimizer="adam", validation_fraction=0.1
+            learning_rate=2e-3, epochs=5, batch_size=256, optimizer="adam", validation_fraction=0.1
         ),
         eval_seeds=2,
         eval_decisions=2000,

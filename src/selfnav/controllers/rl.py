@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -31,7 +32,8 @@ class RLController:
             raise ValueError(
                 "RL policies need stable-baselines3: pip install 'selfnav[rl]'"
             ) from None
-        cls = {"ppo": PPO, "dqn": DQN}.get(meta.get("algo"))
+        classes: dict[str, Any] = {"ppo": PPO, "dqn": DQN}
+        cls = classes.get(str(meta.get("algo")))
         if cls is None:
             raise ValueError(f"{path / RL_META}: unknown algo {meta.get('algo')!r}")
         self.policy = cls.load(str(path / "policy.zip"), device="cpu")

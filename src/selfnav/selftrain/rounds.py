@@ -164,9 +164,9 @@ def _map_chunks(
                 ray.shutdown()
     elif workers > 1 and len(jobs) > 1:
         with ProcessPoolExecutor(min(workers, len(jobs)), mp_context=_context()) as pool:
-            pending = {pool.submit(_chunk_job, job) for job in jobs}
-            while pending:
-                complete, pending = wait(pending, return_when=FIRST_EXCEPTION)
+            futures = {pool.submit(_chunk_job, job) for job in jobs}
+            while futures:
+                complete, futures = wait(futures, return_when=FIRST_EXCEPTION)
                 for future in complete:
                     done(*future.result())
     else:

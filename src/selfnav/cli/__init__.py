@@ -22,6 +22,7 @@ from selfnav.cli import (
     export,
     export_images,
     reproduce,
+    rl,
     scan,
     selftrain,
     stats,
@@ -46,6 +47,7 @@ COMMANDS = (
     drive,
     watch,
     reproduce,
+    rl,
 )
 
 

@@ -38,17 +38,19 @@ class SelfTrainConfig:
         epsilon: share of random moves while the network drives.
         random_episode: moves per random-walk episode in round 0 (from random poses).
         policy_starts: ``zones`` or ``anywhere``: where a driven robot starts again.
-        train: the training settings (a fresh network each round, on every round's data).
+        train: the training settings (round 0: a fresh network).
+        warm_epochs: epochs of rounds k >= 1, which start from round k - 1's network and
+            train on every round's states so far (0: a fresh network, ``train.epochs``).
         rule: the decision rule written into the model.
         eval_seeds, eval_decisions: each round's score on the validation world.
     """
 
-    rounds: int = 4
+    rounds: int = 3
     horizon: int = 5
     seed: int = 0
     image: str = "2x67"
     worlds_per_round: int = 12
-    states_per_world: int = 15_000
+    states_per_world: int = 12_000
     layouts: tuple[str, ...] = tuple(LAYOUTS)
     epsilon: float = 0.1
     random_episode: int = 30
@@ -56,12 +58,13 @@ class SelfTrainConfig:
     train: TrainConfig = field(
         default_factory=lambda: TrainConfig(
             learning_rate=2e-3,
-            epochs=8,
+            epochs=5,
             batch_size=256,
             optimizer="adam",
             validation_fraction=0.1,
         )
     )
+    warm_epochs: int = 2
     rule: DecisionRule = field(default_factory=lambda: DecisionRule(safe_threshold=0.98))
     eval_seeds: int = 3
     eval_decisions: int = 3000
@@ -102,10 +105,10 @@ class SelfTrainConfig:
 PROFILES = {
     "quick": SelfTrainConfig(
         rounds=2,
-        worlds_per_round=12,
-        states_per_world=12_000,
+        worlds_per_round=8,
+        states_per_world=8_000,
         train=TrainConfig(
-            learning_rate=2e-3, epochs=6, batch_size=256, optimizer="adam", validation_fraction=0.1
+            learning_rate=2e-3, epochs=5, batch_size=256, optimizer="adam", validation_fraction=0.1
         ),
         eval_seeds=2,
         eval_decisions=2000,

@@ -91,14 +91,18 @@ class NodeProcess:
             self.proc.wait()
             raise
 
-    def __enter__(self) -> NodeProcess:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
+    def kill(self) -> None:
+        """End it at once if it still runs (after a failed test)."""
         if self.running():
             self.proc.kill()
             self.proc.wait()
         self._log.close()
+
+    def __enter__(self) -> NodeProcess:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.kill()
 
 
 def run_to_exit(module: str, log: Path, timeout: float = 30.0, **params: Any) -> int:

@@ -177,7 +177,7 @@ class Navigator:
         if now_s - self._heading_stamp > cfg.max_age_s:
             return self._halt("stale", f"no heading newer than {cfg.max_age_s} s", now_s)
         if self.state == "driving":
-            if now_s < self._motion_end:
+            if now_s < self._motion_end - 1e-9:  # a clock in whole nanoseconds ends on time
                 return self._command
             self.state, self._command = "waiting", STOP
             return STOP

@@ -61,13 +61,19 @@ def make_node() -> Any:
             self.nav = Navigator(controller, config, log=self.get_logger().info)
             self.pub = self.create_publisher(TwistMsg, "cmd_vel", 10)
             qos = sensor_qos()
-            self.create_subscription(LaserScan, "scan", self._scan, qos)
+            # the heading first: of a heading and a scan waiting together, the heading is
+            # taken first, so a decision uses the heading sent with its scan
             if values["heading_source"] == "imu":
                 self.create_subscription(Imu, "imu", self._imu, qos)
             else:
                 self.create_subscription(Float64, "compass", self._compass, qos)
+            self.create_subscription(LaserScan, "scan", self._scan, qos)
             self.create_subscription(PointStamped, "position", self._position, qos)
-            self.create_timer(1.0 / values["rate_hz"], self._tick)
+            self._last_timer_ns = -1
+            self.create_timer(1.0 / values["rate_hz"], self._timer_tick)
+            period = config.robot.decision_period_s
+            self._move_timer = self.create_timer(period, self._end_move)
+            self._move_timer.cancel()
             self.get_logger().info(
                 f"driving with {values['controller']} on bearing {config.goal_bearing_deg} deg"
                 + ("" if config.goal_point is None else f" to the point {config.goal_point}")
@@ -82,18 +88,34 @@ def make_node() -> Any:
             self.pub.publish(out)
 
         def _scan(self, msg: Any) -> None:
+            """Every scan is answered at once: a decision when it allows one."""
             received = time.perf_counter()
             self.nav.on_scan(msg, stamp_s(msg, self._now()))
-            if self.nav.state == "driving":
-                return
+            self._tick(received)
+
+        def _timer_tick(self) -> None:
+            """The periodic command, and the end of a move: one message per clock instant."""
+            now_ns = self.get_clock().now().nanoseconds
+            if now_ns != self._last_timer_ns:
+                self._last_timer_ns = now_ns
+                self._tick()
+
+        def _tick(self, received: float | None = None) -> None:
             before = self.nav.decisions
-            self._publish(self.nav.tick(self._now()))  # decide now, not at the next tick
-            if self.nav.decisions > before and self.nav.last_decision is not None:
+            self._publish(self.nav.tick(self._now()))
+            if self.nav.decisions == before or self.nav.last_decision is None:
+                return
+            self._move_timer.reset()  # the move ends on time, not at a later periodic tick
+            if received is not None:
                 latency_ms = (time.perf_counter() - received) * 1e3
                 self.get_logger().debug(
                     f"decision {self.nav.last_decision.name}: {latency_ms:.3f} ms "
                     "from scan received to cmd_vel published"
                 )
+
+        def _end_move(self) -> None:
+            self._move_timer.cancel()
+            self._timer_tick()
 
         def _imu(self, msg: Any) -> None:
             self.nav.on_imu(msg, stamp_s(msg, self._now()))
@@ -103,9 +125,6 @@ def make_node() -> Any:
 
         def _position(self, msg: Any) -> None:
             self.nav.on_position(msg.point.x, msg.point.y, stamp_s(msg, self._now()))
-
-        def _tick(self) -> None:
-            self._publish(self.nav.tick(self._now()))
 
         def on_shutdown(self) -> None:
             """Leave the robot stopped: a zero Twist, delivered before the context goes."""

@@ -1,12 +1,13 @@
 """``selfnav-ros-record``: record a live run as a rosbag2 that ``selfnav bag import`` reads.
 
-Subscribes ``scan``, ``imu``, ``cmd_vel`` and ``odom`` (the sensor-data QoS profile,
-so any publisher is heard) and writes each message as it arrived, serialized as on
-the wire, with the node clock's receive time (simulated time under
-``use_sim_time``). ``selfnav bag import BAG --out DATA`` then turns the driven moves
-into records, closing the loop from a ROS robot back to training data.
+Subscribes ``scan``, ``imu``, ``cmd_vel`` and ``odom`` (best effort, so any publisher
+is heard) and writes each message serialized as on the wire, at its publication
+time (the publisher's wall clock, which DDS carries with every message): the bag
+keeps the order in which things happened across nodes, whichever message this
+node happened to take first. ``selfnav bag import BAG --out DATA`` then turns the
+driven moves into records, closing the loop from a ROS robot back to training data.
 
-    selfnav-ros-record --ros-args -p out:=run.bag -p use_sim_time:=true
+    selfnav-ros-record --ros-args -p out:=run1
 """
 
 from __future__ import annotations
@@ -15,16 +16,16 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from selfnav.ros.graph import INSTALL_HINT, have_rclpy, run_node, sensor_qos
+from selfnav.ros.graph import INSTALL_HINT, have_rclpy, run_node
 from selfnav.ros.params import RECORDER_PARAMS, ParameterError
 
 NODE_NAME = "selfnav_record"
 #: Recorded topics and their types (relative names, resolved in the node's namespace).
 TOPICS = {
-    "scan": "sensor_msgs/msg/LaserScan",
-    "imu": "sensor_msgs/msg/Imu",
-    "cmd_vel": "geometry_msgs/msg/Twist",
     "odom": "nav_msgs/msg/Odometry",
+    "imu": "sensor_msgs/msg/Imu",
+    "scan": "sensor_msgs/msg/LaserScan",
+    "cmd_vel": "geometry_msgs/msg/Twist",
 }
 
 
@@ -47,6 +48,7 @@ def make_node() -> Any:
     from geometry_msgs.msg import Twist
     from nav_msgs.msg import Odometry
     from rclpy.node import Node
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import Imu, LaserScan
 
     from selfnav.ros import messages
@@ -61,8 +63,9 @@ def make_node() -> Any:
             self.out = values["out"]
             self.writer = open_writer(self.out, values["storage"])
             self.count = 0
-            self._last_ns = 0
-            qos = sensor_qos()
+            # best effort (so any publisher is heard) with a deep queue, so a busy moment
+            # of the writer loses nothing
+            qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)
             for topic, msgtype in TOPICS.items():
                 name = self.resolve_topic_name(topic)
                 conn = self.writer.add_connection(name, msgtype, typestore=messages.typestore())
@@ -72,11 +75,8 @@ def make_node() -> Any:
             self.get_logger().info(f"recording {', '.join(TOPICS)} into {self.out}")
 
         def _writer_for(self, conn: Any) -> Any:
-            def write(raw: bytes) -> None:
-                # strictly increasing, so that equal clock readings keep arrival order
-                now = max(self.get_clock().now().nanoseconds, self._last_ns + 1)
-                self._last_ns = now
-                self.writer.write(conn, now, raw)
+            def write(raw: bytes, info: Any) -> None:
+                self.writer.write(conn, int(info["source_timestamp"]), raw)
                 self.count += 1
 
             return write

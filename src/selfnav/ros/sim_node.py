@@ -92,10 +92,42 @@ class SimClock:
         return (time.monotonic() - self._wall0) * self.factor
 
 
+class StepClock:
+    """Lockstep time: whole steps of ``1 / rate_hz`` seconds, counted in nanoseconds."""
+
+    def __init__(self, rate_hz: float) -> None:
+        self.step_ns = int(round(1e9 / rate_hz))
+        self.now_ns = 0
+
+    def now(self) -> float:
+        return self.now_ns * 1e-9
+
+    def step(self) -> None:
+        self.now_ns += self.step_ns
+
+
+class Due:
+    """When each sensor is next due, for lockstep runs: every ``1 / rate`` seconds."""
+
+    def __init__(self, rates_hz: dict[str, float]) -> None:
+        self.period_ns = {name: int(round(1e9 / rate)) for name, rate in rates_hz.items()}
+        self._next = dict.fromkeys(rates_hz, 0)
+
+    def take(self, now_ns: int) -> set[str]:
+        """The sensors due at ``now_ns``; each is then due again one period later."""
+        due = {name for name, t in self._next.items() if now_ns >= t}
+        for name in due:
+            self._next[name] += self.period_ns[name] * max(
+                1, (now_ns - self._next[name]) // self.period_ns[name] + 1
+            )
+        return due
+
+
 def make_node() -> Any:
     """The rclpy node (built here so that importing this module needs no ROS)."""
     from geometry_msgs.msg import Twist
     from nav_msgs.msg import Odometry
+    from rclpy.logging import LoggingSeverity
     from rclpy.node import Node
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import Imu, LaserScan
@@ -117,22 +149,43 @@ def make_node() -> Any:
             self.pub_bumper = self.create_publisher(Bool, "bumper", 10)
             self.pub_clock = self.create_publisher(Clock, "/clock", 10)
             self.create_subscription(Twist, "cmd_vel", self._cmd_vel, 10)
-            factor = values["real_time_factor"]
-            for rate, callback in (
-                (values["clock_rate_hz"], self._publish_clock),
-                (values["scan_rate_hz"], self._publish_scan),
-                (values["imu_rate_hz"], self._publish_imu),
-                (values["odom_rate_hz"], self._publish_odom),
-            ):
-                self.create_timer(1.0 / (rate * factor), callback)
+            rates = {
+                "scan": values["scan_rate_hz"],
+                "imu": values["imu_rate_hz"],
+                "odom": values["odom_rate_hz"],
+            }
+            self.lockstep = values["lockstep"]
+            if self.lockstep:
+                self.clock: SimClock | StepClock = StepClock(values["clock_rate_hz"])
+                self._due = Due(rates)
+                self._timeout_s = values["lockstep_timeout_s"]
+                self._awaiting: float | None = None
+                self._phase = "clock"
+                self._unanswered = self._unawaited = 0
+                self.create_timer(min(0.05, self._timeout_s / 4), self._lockstep_watchdog)
+                pace = "lockstep"
+            else:
+                factor = values["real_time_factor"]
+                self.clock = SimClock(factor)
+                for rate, callback in (
+                    (values["clock_rate_hz"], self._publish_clock),
+                    (rates["scan"], self._publish_scan),
+                    (rates["imu"], self._publish_imu),
+                    (rates["odom"], self._publish_odom),
+                ):
+                    self.create_timer(1.0 / (rate * factor), callback)
+                pace = f"{factor:g}x real time"
             self._contacts = 0
             self._arrived = False
             p = self.base.state.pose
             self.get_logger().info(
                 f"robot at ({p.x:.3f}, {p.y:.3f}, yaw {p.yaw:.3f}) in a "
                 f"{self.base.sim.world.width:g} x {self.base.sim.world.length:g} m world; "
-                f"{self.layout.beams}-beam scans; {factor:g}x real time"
+                f"{self.layout.beams}-beam scans; {pace}"
             )
+            if self.lockstep:
+                self._publish_clock()  # step 0; the watchdog steps on until someone answers
+                self._awaiting = time.monotonic()
 
         # -- state -------------------------------------------------------------
         def _advance(self) -> BaseState:
@@ -153,12 +206,56 @@ def make_node() -> Any:
             return state
 
         def _cmd_vel(self, msg: Any) -> None:
+            if self.get_logger().is_enabled_for(LoggingSeverity.DEBUG):
+                self.get_logger().debug(
+                    f"cmd_vel ({msg.linear.x:.4f}, {msg.angular.z:.4f}) at "
+                    f"t={self.clock.now():.3f} s"
+                )
             try:
                 self.base.command(msg.linear.x, msg.angular.z, self.clock.now())
             except ValueError as exc:
                 self.base.command(0.0, 0.0, self.clock.now())
                 self.get_logger().warning(f"refused cmd_vel: {exc}; stopping")
             self._advance()
+            if self.lockstep:
+                if self._awaiting is None:
+                    self._unawaited += 1
+                else:
+                    self._awaiting = None
+                    self._lockstep_run()
+
+        # -- lockstep ----------------------------------------------------------
+        def _lockstep_run(self) -> None:
+            """Go on until the next message that needs an answer: sensors, then a step."""
+            assert isinstance(self.clock, StepClock)
+            while True:
+                if self._phase == "clock":  # this step's /clock was answered: sensors
+                    self._phase = "sensors"
+                    due = self._due.take(self.clock.now_ns)
+                    if "imu" in due or "scan" in due:
+                        self._publish_imu()  # the heading before the scan it goes with
+                    if "odom" in due:
+                        self._publish_odom()
+                    if "scan" in due:
+                        self._publish_scan()
+                        self._awaiting = time.monotonic()
+                        return
+                self._phase = "clock"
+                self.clock.step()
+                self._publish_clock()
+                self._awaiting = time.monotonic()
+                return
+
+        def _lockstep_watchdog(self) -> None:
+            if self._awaiting is not None and time.monotonic() - self._awaiting > self._timeout_s:
+                if self._unanswered == 0:
+                    self.get_logger().info(
+                        f"lockstep: no cmd_vel within {self._timeout_s:g} s; stepping on "
+                        "without one until a controller answers"
+                    )
+                self._unanswered += 1
+                self._awaiting = None
+                self._lockstep_run()
 
         # -- outputs -----------------------------------------------------------
         def _publish_clock(self) -> None:
@@ -212,9 +309,15 @@ def make_node() -> Any:
 
         def on_shutdown(self) -> None:
             state = self._advance()
+            lockstep = (
+                f"; lockstep: {self._unanswered} steps without an answer, "
+                f"{self._unawaited} answers not waited for"
+                if self.lockstep
+                else ""
+            )
             self.get_logger().info(
                 f"stopping after {state.time_s:.1f} s simulated: {state.distance_m:.2f} m "
-                f"driven, {state.contacts} contacts"
+                f"driven, {state.contacts} contacts{lockstep}"
             )
 
     return SimNode()

@@ -92,3 +92,14 @@ def test_imu_orientation_gives_the_compass_bearing():
     assert imu_bearing_deg(imu(math.pi / 2)) == pytest.approx(0.0)  # facing north
     assert imu_bearing_deg(imu(0.0)) == pytest.approx(90.0)  # facing east
     assert imu_bearing_deg(imu(math.pi)) == pytest.approx(270.0)
+
+
+def test_an_imu_without_orientation_or_a_unit_quaternion_is_refused():
+    msg = imu(0.3)
+    msg.orientation_covariance[0] = -1.0
+    with pytest.raises(ValueError, match="no orientation"):
+        imu_bearing_deg(msg)
+    msg = imu(0.3)
+    msg.orientation.w *= 1.01
+    with pytest.raises(ValueError, match="not a unit quaternion"):
+        imu_bearing_deg(msg)

@@ -87,3 +87,40 @@ def test_a_bad_scan_is_refused_with_a_logged_reason_and_the_robot_stops():
     assert not nav.on_scan(empty, 0.2)
     assert nav.tick(0.2) == STOP
     assert any("no ranges" in line for line in lines)
+
+
+def test_a_bad_heading_stops_the_robot_and_good_data_brings_it_back():
+    lines = []
+    nav = Navigator(Always(Decision.STRAIGHT), log=lines.append)
+    _fed(nav, 0.0)
+    assert not nav.tick(0.0).is_stop
+    skewed = imu(math.pi / 2)
+    skewed.orientation.z *= 1.5  # not a unit quaternion any more
+    for t in (0.1, 0.2, 0.3):
+        assert not nav.on_imu(skewed, t)
+        assert nav.tick(t) == STOP
+    assert sum("not a unit quaternion" in line for line in lines) == 1  # logged once
+    _fed(nav, 0.4)
+    assert not nav.tick(0.4).is_stop  # recovered: a fresh scan and heading, a new decision
+    assert any("heading usable again" in line for line in lines)
+
+
+def test_an_all_nan_scan_is_refused_rather_than_read_as_free_space():
+    lines = []
+    nav = Navigator(Always(Decision.STRAIGHT), log=lines.append)
+    nav.on_imu(imu(math.pi / 2), 0.0)
+    assert not nav.on_scan(
+        laserscan(np.full(MODEL.beams, np.nan), MODEL.angle_min, MODEL.angle_increment), 0.0
+    )
+    assert nav.tick(0.0) == STOP
+    assert any("no valid range" in line for line in lines)
+
+
+def test_a_move_ends_on_a_whole_nanosecond_clock():
+    nav = Navigator(Always(Decision.STRAIGHT))
+    t0_ns = 8_200_000_000  # 8.2 s + 3.2 s > 11.4 s in floating point
+    _fed(nav, t0_ns * 1e-9)
+    assert not nav.tick(t0_ns * 1e-9).is_stop
+    end = (t0_ns + 3_200_000_000) * 1e-9
+    _fed(nav, end - 0.1)  # fresh inputs: only the move's end can stop it
+    assert nav.tick(end) == STOP

@@ -11,7 +11,7 @@ import signal
 import sys
 from collections.abc import Callable, Iterable
 from types import FrameType
-from typing import Any, Protocol
+from typing import Any
 
 from selfnav.ros.params import Param, ParameterError, parse
 
@@ -77,16 +77,9 @@ def declare(node: Any, params: Iterable[Param]) -> dict[str, Any]:
     return parse(params, values)
 
 
-class Stoppable(Protocol):
-    """A node that leaves its robot safe before the context goes."""
-
-    def on_shutdown(self) -> None: ...
-
-    def destroy_node(self) -> None: ...
-
-
-def run_node(name: str, make: Callable[[], Stoppable], argv: list[str] | None) -> int:
-    """Run a node until SIGINT or SIGTERM; 0 after a clean stop, 2 for bad parameters.
+def run_node(name: str, make: Callable[[], Any], argv: list[str] | None) -> int:
+    """Run the rclpy node ``make()`` builds until SIGINT or SIGTERM; 0 after a clean
+    stop, 2 for bad parameters. The node's ``on_shutdown()`` leaves the robot safe.
 
     rclpy's own signal handler would shut the context down before the node could
     publish its last message; here a signal only ends the spin, then the node's
@@ -104,7 +97,7 @@ def run_node(name: str, make: Callable[[], Stoppable], argv: list[str] | None) -
         stopping.append(signum)
 
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    node: Stoppable | None = None
+    node: Any = None
     try:
         try:
             node = make()

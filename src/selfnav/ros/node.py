@@ -58,7 +58,7 @@ def make_node() -> Any:
             from selfnav import load_controller
 
             controller = load_controller(values["controller"])
-            self.nav = Navigator(controller, config, log=self.get_logger().info)
+            self.nav = Navigator(controller, config, log=self._log_info)
             self.pub = self.create_publisher(TwistMsg, "cmd_vel", 10)
             qos = sensor_qos()
             # the heading first: of a heading and a scan waiting together, the heading is
@@ -81,6 +81,9 @@ def make_node() -> Any:
 
         def _now(self) -> float:
             return self.get_clock().now().nanoseconds * 1e-9
+
+        def _log_info(self, line: str) -> None:
+            self.get_logger().info(line)
 
         def _publish(self, cmd: Twist) -> None:
             out = TwistMsg()

@@ -70,7 +70,7 @@ def _coerce(param: Param, value: Any) -> Any:
             f"parameter {param.name} must be a {kind.__name__}, got {value!r} "
             f"({type(value).__name__})"
         )
-    if kind is float and not math.isfinite(value):
+    if isinstance(value, float) and not math.isfinite(value):
         raise ParameterError(f"parameter {param.name} must be finite, got {value}")
     return value
 

@@ -140,7 +140,6 @@ def make_node() -> Any:
             super().__init__(NODE_NAME)
             values = declare(self, SIM_PARAMS)
             self.base, self.layout = base_from_params(values)
-            self.clock = SimClock(values["real_time_factor"])
             self.scan_time = 1.0 / values["scan_rate_hz"]
             self.compass_sigma = math.radians(values["compass_noise_deg"])
             self.pub_scan = self.create_publisher(LaserScan, "scan", 10)
@@ -156,7 +155,7 @@ def make_node() -> Any:
             }
             self.lockstep = values["lockstep"]
             if self.lockstep:
-                self.clock: SimClock | StepClock = StepClock(values["clock_rate_hz"])
+                self.sim_clock: SimClock | StepClock = StepClock(values["clock_rate_hz"])
                 self._due = Due(rates)
                 self._timeout_s = values["lockstep_timeout_s"]
                 self._awaiting: float | None = None
@@ -166,7 +165,7 @@ def make_node() -> Any:
                 pace = "lockstep"
             else:
                 factor = values["real_time_factor"]
-                self.clock = SimClock(factor)
+                self.sim_clock = SimClock(factor)
                 for rate, callback in (
                     (values["clock_rate_hz"], self._publish_clock),
                     (rates["scan"], self._publish_scan),
@@ -189,7 +188,7 @@ def make_node() -> Any:
 
         # -- state -------------------------------------------------------------
         def _advance(self) -> BaseState:
-            state = self.base.advance(self.clock.now())
+            state = self.base.advance(self.sim_clock.now())
             if state.contacts > self._contacts:
                 self._contacts = state.contacts
                 self.get_logger().warning(
@@ -209,12 +208,12 @@ def make_node() -> Any:
             if self.get_logger().is_enabled_for(LoggingSeverity.DEBUG):
                 self.get_logger().debug(
                     f"cmd_vel ({msg.linear.x:.4f}, {msg.angular.z:.4f}) at "
-                    f"t={self.clock.now():.3f} s"
+                    f"t={self.sim_clock.now():.3f} s"
                 )
             try:
-                self.base.command(msg.linear.x, msg.angular.z, self.clock.now())
+                self.base.command(msg.linear.x, msg.angular.z, self.sim_clock.now())
             except ValueError as exc:
-                self.base.command(0.0, 0.0, self.clock.now())
+                self.base.command(0.0, 0.0, self.sim_clock.now())
                 self.get_logger().warning(f"refused cmd_vel: {exc}; stopping")
             self._advance()
             if self.lockstep:
@@ -227,11 +226,11 @@ def make_node() -> Any:
         # -- lockstep ----------------------------------------------------------
         def _lockstep_run(self) -> None:
             """Go on until the next message that needs an answer: sensors, then a step."""
-            assert isinstance(self.clock, StepClock)
+            assert isinstance(self.sim_clock, StepClock)
             while True:
                 if self._phase == "clock":  # this step's /clock was answered: sensors
                     self._phase = "sensors"
-                    due = self._due.take(self.clock.now_ns)
+                    due = self._due.take(self.sim_clock.now_ns)
                     if "imu" in due or "scan" in due:
                         self._publish_imu()  # the heading before the scan it goes with
                     if "odom" in due:
@@ -241,7 +240,7 @@ def make_node() -> Any:
                         self._awaiting = time.monotonic()
                         return
                 self._phase = "clock"
-                self.clock.step()
+                self.sim_clock.step()
                 self._publish_clock()
                 self._awaiting = time.monotonic()
                 return
@@ -259,7 +258,7 @@ def make_node() -> Any:
 
         # -- outputs -----------------------------------------------------------
         def _publish_clock(self) -> None:
-            self.pub_clock.publish(Clock(clock=time_msg(self.clock.now())))
+            self.pub_clock.publish(Clock(clock=time_msg(self.sim_clock.now())))
 
         def _header(self, msg: Any, state: BaseState, frame: str) -> None:
             msg.header.stamp = time_msg(state.time_s)

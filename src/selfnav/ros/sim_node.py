@@ -225,25 +225,24 @@ def make_node() -> Any:
 
         # -- lockstep ----------------------------------------------------------
         def _lockstep_run(self) -> None:
-            """Go on until the next message that needs an answer: sensors, then a step."""
+            """Publish up to the next message that needs an answer: after an answered
+            /clock step the readings due (a scan waits for its answer), then a step."""
             assert isinstance(self.sim_clock, StepClock)
-            while True:
-                if self._phase == "clock":  # this step's /clock was answered: sensors
-                    self._phase = "sensors"
-                    due = self._due.take(self.sim_clock.now_ns)
-                    if "imu" in due or "scan" in due:
-                        self._publish_imu()  # the heading before the scan it goes with
-                    if "odom" in due:
-                        self._publish_odom()
-                    if "scan" in due:
-                        self._publish_scan()
-                        self._awaiting = time.monotonic()
-                        return
-                self._phase = "clock"
-                self.sim_clock.step()
-                self._publish_clock()
-                self._awaiting = time.monotonic()
-                return
+            if self._phase == "clock":
+                self._phase = "sensors"
+                due = self._due.take(self.sim_clock.now_ns)
+                if "imu" in due or "scan" in due:
+                    self._publish_imu()  # the heading before the scan it goes with
+                if "odom" in due:
+                    self._publish_odom()
+                if "scan" in due:
+                    self._publish_scan()
+                    self._awaiting = time.monotonic()
+                    return
+            self._phase = "clock"
+            self.sim_clock.step()
+            self._publish_clock()
+            self._awaiting = time.monotonic()
 
         def _lockstep_watchdog(self) -> None:
             if self._awaiting is not None and time.monotonic() - self._awaiting > self._timeout_s:

@@ -24,6 +24,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
             "selfnav.frames",
             "selfnav.pools",
             "selfnav.readings",
+            "selfnav.resources",
             "selfnav.vocabulary",
         ),
     ),

@@ -118,3 +118,40 @@ def world_from_args(args: argparse.Namespace) -> Any:
     from selfnav.sim.world import World
 
     return World.load(args.world) if args.world else World.generate(seed=args.world_seed)
+
+
+def allow_partial_argument(parser: argparse.ArgumentParser) -> None:
+    """``--allow-partial``: read a records directory that is incomplete or partly damaged."""
+    parser.add_argument(
+        "--allow-partial",
+        action="store_true",
+        help="use the shards that verify even if the directory is incomplete, unlisted or "
+        "partly damaged (every skipped shard is reported, and kept in outputs)",
+    )
+
+
+def report_partial(command: str, notes: list[str]) -> None:
+    """Say loudly, on stderr, what ``--allow-partial`` let through."""
+    import sys
+
+    for note in notes:
+        print(f"selfnav {command}: WARNING (--allow-partial): {note}", file=sys.stderr)
+
+
+def capped_workers(command: str, workers: int) -> int:
+    """``--workers`` capped at a sane multiple of the CPU count, with a note on stderr."""
+    import sys
+
+    from selfnav.resources import cap_workers
+
+    workers, note = cap_workers(workers)
+    if note:
+        print(f"selfnav {command}: note: {note}", file=sys.stderr)
+    return workers
+
+
+def output_path(text: str) -> Path:
+    """A path to write to: not empty."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("expected a path, got an empty string")
+    return Path(text)

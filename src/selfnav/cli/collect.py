@@ -6,7 +6,15 @@ import argparse
 import json
 from pathlib import Path
 
-from selfnav.cli.args import config_argument, config_from, finite, non_negative_int, positive_int
+from selfnav.cli.args import (
+    capped_workers,
+    config_argument,
+    config_from,
+    finite,
+    non_negative_int,
+    output_path,
+    positive_int,
+)
 from selfnav.collection.config import BACKENDS, CollectConfig
 
 
@@ -25,7 +33,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--world", type=Path, metavar="W.json", help="world (default: seed-0 arena)")
     config_argument(p, CollectConfig, "seed", type=int)
     p.add_argument("--workers", type=positive_int, default=1, metavar="K", help="processes (1)")
-    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="records directory")
+    p.add_argument(
+        "--out", type=output_path, required=True, metavar="DIR", help="records directory"
+    )
     p.add_argument("--resume", action="store_true", help="finish the job already in --out")
     p.add_argument("--backend", choices=BACKENDS, default="local", help="local or ray")
     p.add_argument("--address", help="Ray cluster address (default: start a local Ray)")
@@ -50,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
         world,
         config,
         args.out,
-        workers=args.workers,
+        workers=capped_workers("collect", args.workers),
         resume=args.resume,
         backend=args.backend,
         progress=not args.quiet,

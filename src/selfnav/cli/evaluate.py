@@ -12,7 +12,7 @@ import argparse
 import os
 from pathlib import Path
 
-from selfnav.cli.args import finite, non_negative_int, positive_int, world_from_args
+from selfnav.cli.args import capped_workers, finite, non_negative_int, positive_int, world_from_args
 from selfnav.evaluation.protocol import PAPER_DECISIONS
 
 
@@ -64,7 +64,11 @@ def run(args: argparse.Namespace) -> int:
         options["output_bias"] = args.output_bias
     world = world_from_args(args)
     runs = args.seeds * (1 + args.unseen_worlds)
-    workers = args.workers or max(1, min(runs, os.cpu_count() or 1))
+    workers = (
+        capped_workers("evaluate", args.workers)
+        if args.workers
+        else max(1, min(runs, os.cpu_count() or 1))
+    )
     evaluation = evaluate(
         args.controller,
         world,

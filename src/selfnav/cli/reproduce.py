@@ -16,7 +16,7 @@ import os
 import sys
 from pathlib import Path
 
-from selfnav.cli.args import positive_int
+from selfnav.cli.args import capped_workers, positive_int
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -69,7 +69,11 @@ def run(args: argparse.Namespace) -> int:
     if args.seeds is not None:
         overrides["seeds"] = args.seeds
     profile = get_profile(args.profile, **overrides)
-    workers = args.workers or max(1, min(2, os.cpu_count() or 1))
+    workers = (
+        capped_workers("reproduce", args.workers)
+        if args.workers
+        else max(1, min(2, os.cpu_count() or 1))
+    )
     command = "selfnav " + " ".join(sys.argv[1:]) if sys.argv[1:2] == ["reproduce"] else ""
     outcome = reproduce(
         profile,

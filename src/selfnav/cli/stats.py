@@ -15,6 +15,8 @@ from typing import Any
 
 import numpy as np
 
+from selfnav.cli.args import allow_partial_argument, report_partial
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -26,34 +28,41 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("data", type=Path, metavar="DATA", help="records directory")
     p.add_argument("--png", type=Path, metavar="P", help="draw the coverage picture here")
+    allow_partial_argument(p)
     p.set_defaults(func=run)
 
 
-def summarise(data: Path) -> tuple[dict[str, Any], np.ndarray]:
-    """The summary of a records directory, and the good records' heading offsets (deg)."""
+def summarise(data: Path, allow_partial: bool = False) -> tuple[dict[str, Any], np.ndarray]:
+    """The summary of a verified records directory, and the good records' heading offsets
+    (deg)."""
     import pyarrow.compute as pc
 
     from selfnav import vocabulary
     from selfnav.data import records
+    from selfnav.data.dataset import open_dataset
     from selfnav.frames import heading_offset_deg
 
     folders = dict.fromkeys(vocabulary.FOLDERS, 0)
     good = bad = 0
     sources: dict[str, int] = {}
     totals: dict[str, int] = {}
+    worlds: dict[str, int] = {}
     offsets = []
-    shards = records.list_shards(data)
+    dataset = open_dataset(data, allow_partial=allow_partial)
     columns = ["bearing_deg", "goal_bearing_deg", "sector", "decision", "label", "source"]
-    for path in shards:
-        table = records.read_shard(path, columns)
-        for key, value in records.shard_stats(path).items():
+    for _, table, stats in dataset.iter_tables([*columns, "world_id"]):
+        for key, value in stats.items():
             if isinstance(value, int) and key not in ("chunk", "records"):
                 totals[key] = totals.get(key, 0) + value
         is_good = pc.equal(table.column("label"), "good").to_numpy(zero_copy_only=False)
         good += int(is_good.sum())
         bad += int((~is_good).sum())
-        for s in table.column("source").to_pylist():
-            sources[s] = sources.get(s, 0) + 1
+        for column, tally in (("source", sources), ("world_id", worlds)):
+            values, n = np.unique(
+                table.column(column).to_numpy(zero_copy_only=False), return_counts=True
+            )
+            for v, k in zip(values.tolist(), n.tolist(), strict=True):
+                tally[str(v)] = tally.get(str(v), 0) + int(k)
         kept = table.filter(_mask(is_good))
         names, counts = np.unique(records.folder_names(kept).astype(str), return_counts=True)
         for name, n in zip(names, counts, strict=True):
@@ -62,14 +71,28 @@ def summarise(data: Path) -> tuple[dict[str, Any], np.ndarray]:
         offsets.append(heading_offset_deg(bearing - kept.column("goal_bearing_deg").to_numpy()))
     decisions = totals.get("decisions", 0)
     episodes = totals.get("episodes", 0)
+    manifest = dataset.manifest
     summary: dict[str, Any] = {
         "data": str(data),
-        "shards": len(shards),
+        "job": (
+            {
+                "mode": manifest.mode,
+                "seed": manifest.seed,
+                "world_id": manifest.world_id,
+                "good_target": manifest.good,
+            }
+            if manifest is not None
+            else None
+        ),
+        "verified": not dataset.partial,
+        "partial": list(dataset.notes),
+        "shards": len(dataset.entries),
         "records": good + bad,
         "good": good,
         "bad": bad,
         "good_rate": round(good / (good + bad), 6) if good + bad else None,
         "sources": sources,
+        "world_ids": worlds,
         "decisions": decisions,
         "decisions_per_good": round(decisions / good, 4) if good and decisions else None,
         "episodes": episodes,
@@ -115,9 +138,8 @@ def draw(summary: dict[str, Any], offsets: np.ndarray, png: Path) -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
-    summary, offsets = summarise(args.data)
-    if summary["shards"] == 0:
-        raise ValueError(f"{args.data}: no record shards")
+    summary, offsets = summarise(args.data, args.allow_partial)
+    report_partial("stats", summary["partial"])
     if args.png:
         draw(summary, offsets, args.png)
         summary["png"] = str(args.png)

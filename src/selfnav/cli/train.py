@@ -10,10 +10,19 @@ holds ``weights.safetensors``, ``model.json``, ``curves.csv`` and ``curves.png``
 from __future__ import annotations
 
 import argparse
+import shutil
 from pathlib import Path
 from typing import get_args
 
-from selfnav.cli.args import config_argument, percent, positive_float, positive_int
+from selfnav.cli.args import (
+    allow_partial_argument,
+    config_argument,
+    output_path,
+    percent,
+    positive_float,
+    positive_int,
+    report_partial,
+)
 from selfnav.data.images import Downsample
 from selfnav.data.records import SOURCES
 from selfnav.data.training_sets import PER_DECISION, Kind
@@ -30,7 +39,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("data", type=Path, metavar="DATA", help="directory of Parquet records")
     p.add_argument("--image", choices=("1x67", "2x67"), required=True, help="image type")
-    p.add_argument("--out", type=Path, required=True, metavar="MODEL", help="model directory")
+    p.add_argument(
+        "--out", type=output_path, required=True, metavar="MODEL", help="new model directory"
+    )
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="replace an existing --out (a model, or any non-empty folder); the old one "
+        "stays as it was until the new model is complete",
+    )
+    allow_partial_argument(p)
     p.add_argument(
         "--bias", type=percent, metavar="B", help="biased set: percent from goal sectors"
     )
@@ -59,7 +77,26 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+def check_out(out: Path, data: Path, force: bool) -> None:
+    """Refuse an ``--out`` that would overwrite something by surprise, before any work."""
+    from selfnav.data.records import MANIFEST_NAME
+    from selfnav.model.store import is_model_dir
+
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out}: exists and is a file, not a model directory")
+    resolved, data_dir = out.resolve(), data.resolve()
+    if resolved == data_dir or data_dir in resolved.parents:
+        raise ValueError(f"--out {out}: inside the records directory {data}; choose another")
+    if not out.exists() or not any(out.iterdir()) or force:
+        return
+    if (out / MANIFEST_NAME).exists() or any(out.glob("*.parquet")):
+        raise ValueError(f"--out {out}: a records directory; choose another (or --force)")
+    what = "holds a model" if is_model_dir(out) else "is not empty"
+    raise ValueError(f"--out {out}: {what}; pass --force to replace it, or choose another")
+
+
 def run(args: argparse.Namespace) -> int:
+    from selfnav import atomic
     from selfnav.data.training_sets import build_training_set
     from selfnav.model.spec import ModelSpec
     from selfnav.model.training import profile, train_and_save
@@ -70,6 +107,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(
             "training needs PyTorch: pip install 'selfnav[train]' (or torch==2.x CPU build)"
         ) from None
+    check_out(args.out, args.data, args.force)
     kind: Kind = args.kind or (
         "biased"
         if args.bias is not None
@@ -87,7 +125,9 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         sources=(args.source,),
         downsampling=args.downsampling,
+        allow_partial=args.allow_partial,
     )
+    report_partial("train", data.summary.get("partial_data", []))
     print(f"training set: {kind}, {args.source} records, {len(data)} {spec.image_type} images")
     print(data.table())
     config = profile(
@@ -98,23 +138,36 @@ def run(args: argparse.Namespace) -> int:
         threads=args.threads,
         seed=args.seed,
     )
-    out = train_and_save(
-        data,
-        spec,
-        args.out,
-        config,
-        progress=not args.quiet,
-        extra_metadata={"profile": args.profile, "records": str(args.data)},
-    )
-    from selfnav.model.store import load_model
-    from selfnav.model.training import read_curves_csv
-    from selfnav.viz.plots import plot_curves
+    # Built under a hidden name beside --out and published whole: a failed run (or a
+    # full disk) leaves an existing --out as it was.
+    built = atomic.temporary_name(args.out)
+    try:
+        train_and_save(
+            data,
+            spec,
+            built,
+            config,
+            progress=not args.quiet,
+            extra_metadata={
+                "profile": args.profile,
+                "records": str(args.data),
+                "partial_data": data.summary.get("partial_data", []),
+            },
+        )
+        from selfnav.model.training import read_curves_csv
+        from selfnav.viz.plots import plot_curves
 
-    plot_curves(
-        read_curves_csv(out / "curves.csv"),
-        out / "curves.png",
-        title=f"{spec.image_type} CNN, {kind} set, seed {config.seed}",
-    )
+        plot_curves(
+            read_curves_csv(built / "curves.csv"),
+            built / "curves.png",
+            title=f"{spec.image_type} CNN, {kind} set, seed {config.seed}",
+        )
+        out = atomic.publish_directory(built, args.out)
+    except BaseException:
+        shutil.rmtree(built, ignore_errors=True)
+        raise
+    from selfnav.model.store import load_model
+
     t = load_model(out).metadata["training"]
     val = t["final_val_accuracy"]
     print(

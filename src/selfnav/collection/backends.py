@@ -11,12 +11,13 @@ import pyarrow as pa
 
 from selfnav.collection.chunks import collect_chunk, write_chunk, write_table
 from selfnav.collection.config import CollectConfig
+from selfnav.data.dataset import ShardEntry
 from selfnav.pools import process_pool
 from selfnav.sim.kinematics import RobotConfig
 from selfnav.sim.world import World
 
-#: Called with each finished chunk's stats.
-Finished = Callable[[dict[str, Any]], None]
+#: Called with each finished chunk's stats and its shard's manifest entry.
+Finished = Callable[[dict[str, Any], ShardEntry], None]
 
 
 def run_local(
@@ -35,7 +36,7 @@ def run_local(
             while pending:
                 complete, pending = wait(pending, return_when=FIRST_EXCEPTION)
                 for future in complete:
-                    finished(future.result())
+                    finished(*future.result())
         except BaseException:
             for future in pending:
                 future.cancel()
@@ -90,8 +91,7 @@ def run_ray(
             for ref in ready:
                 index = pending.pop(ref)
                 table, stats = ray.get(ref)
-                write_table(out, index, table, stats, config.compression)
-                finished(stats)
+                finished(stats, write_table(out, index, table, stats, config.compression))
     finally:
         if started_here:
             ray.shutdown()

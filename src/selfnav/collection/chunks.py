@@ -17,15 +17,22 @@ import pyarrow.compute as pc
 
 from selfnav import vocabulary
 from selfnav.collection.config import EPISODE_STRIDE, CollectConfig, chunk_rng, shard_name
+from selfnav.collection.directory import job_manifest
 from selfnav.collection.expert_data import ExpertWalker
 from selfnav.collection.unsupervised import PaperRules, RawRecords, UnsupervisedWalker
 from selfnav.controllers.expert import ExpertConfig
 from selfnav.data import records
+from selfnav.data.dataset import ShardEntry, write_listed_shard
 from selfnav.frames import yaw_to_bearing_deg
 from selfnav.sim.compiled import Arena
 from selfnav.sim.kinematics import RobotConfig
 from selfnav.sim.lidar import Lidar
 from selfnav.sim.world import World
+
+
+class CollectionError(ValueError):
+    """A chunk that cannot be collected as asked (the world or the options leave no room)."""
+
 
 #: Rows scanned per compiled call when a chunk's table is built (bounds memory).
 SCAN_BLOCK = 4096
@@ -46,7 +53,7 @@ def records_table(
         block = raw.poses[start : start + SCAN_BLOCK]
         ranges[start : start + len(block)] = lidar.scan_many(block)
     if n and raw.episodes.max() >= EPISODE_STRIDE:
-        raise RuntimeError(f"chunk {chunk}: more than {EPISODE_STRIDE} runs; use smaller chunks")
+        raise CollectionError(f"chunk {chunk}: more than {EPISODE_STRIDE} runs; use smaller chunks")
     return records.decision_table(
         ranges,
         raw.poses,
@@ -95,13 +102,15 @@ def collect_chunk(
         )
     raw = walker.run(target, max_decisions=target * config.max_decisions_per_good)
     if walker.good < target:
-        raise RuntimeError(
+        raise CollectionError(
             f"chunk {index}: only {walker.good} good decisions in {walker.counts['decisions']} "
             "decisions; the world leaves the robot no room to move"
+            + (f" for --horizon {config.horizon}" if config.mode == "unsupervised" else "")
         )
     table = records_table(raw, world, config, index)
     stats: dict[str, Any] = {
         "chunk": index,
+        "job": job_manifest(world, config, robot).job_hash,
         "mode": config.mode,
         "good": int(walker.good),
         "records": int(table.num_rows),
@@ -114,17 +123,19 @@ def collect_chunk(
 
 def write_chunk(
     out: Path, world: World, config: CollectConfig, index: int, robot: RobotConfig | None = None
-) -> dict[str, Any]:
-    """Run chunk ``index`` and write its shard; returns its stats."""
+) -> tuple[dict[str, Any], ShardEntry]:
+    """Run chunk ``index`` and write its shard; returns its stats and manifest entry."""
     table, stats = collect_chunk(world, config, index, robot)
-    write_table(out, index, table, stats, config.compression)
-    return stats
+    return stats, write_table(out, index, table, stats, config.compression)
 
 
-def write_table(out: Path, index: int, table: pa.Table, stats: dict, compression: str) -> None:
-    """Write chunk ``index``'s shard; a failure names the shard and says how to go on."""
+def write_table(
+    out: Path, index: int, table: pa.Table, stats: dict, compression: str
+) -> ShardEntry:
+    """Write chunk ``index``'s shard (its entry for the manifest is returned); a failure
+    names the shard and says how to go on."""
     try:
-        records.write_shard(out, table, shard_name(index), stats=stats, compression=compression)
+        return write_listed_shard(out, table, shard_name(index), stats, compression)
     except OSError as exc:
         raise OSError(
             f"cannot write shard {shard_name(index)} in {out} ({exc.strerror or exc}); "

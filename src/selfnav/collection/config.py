@@ -19,6 +19,8 @@ MODES = ("unsupervised", "expert")
 BACKENDS = ("local", "ray")
 #: Good records per chunk (and per shard) unless asked otherwise.
 DEFAULT_CHUNK_GOOD = 10_000
+#: Largest seed or count a record's int64 columns hold.
+INT64_MAX = 2**63 - 1
 #: ``episode = chunk * EPISODE_STRIDE + run within the chunk``.
 EPISODE_STRIDE = 1_000_000
 
@@ -61,10 +63,14 @@ class CollectConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value <= 0:
                 raise ValueError(f"{name} must be a whole number > 0, got {value!r}")
+            if value > INT64_MAX:
+                raise ValueError(f"{name} must be at most {INT64_MAX}, got {value}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)):
             raise ValueError(f"seed must be a whole number, got {self.seed!r}")
-        if self.seed < 0:
-            raise ValueError(f"seed must be >= 0, got {self.seed}")
+        if not 0 <= self.seed <= INT64_MAX:
+            raise ValueError(
+                f"seed must be in 0..{INT64_MAX} (records store it as int64), got {self.seed}"
+            )
         if not math.isfinite(self.goal_bearing_deg):
             raise ValueError(f"goal_bearing_deg must be finite, got {self.goal_bearing_deg!r}")
         PaperRules(self.horizon, self.reset_at_goal)

@@ -17,6 +17,7 @@ from selfnav.controllers.expert import Expert, ExpertConfig
 from selfnav.frames import Sector, sector_of, yaw_to_bearing_deg
 from selfnav.sim.compiled import Arena, at_goal, move, random_reset
 from selfnav.sim.kinematics import RobotConfig
+from selfnav.sim.shapes import WorldError
 from selfnav.sim.world import World
 
 #: Counter names of the expert walk.
@@ -76,7 +77,7 @@ class ExpertWalker:
             self.rng, a.zones, a.bumper, a.bounds, a.polygons, a.centres, a.radii
         )
         if not ok:
-            raise RuntimeError("no start zone has room for the robot's bumper")
+            raise WorldError("no start zone has room for the robot's bumper")
         self._episode += 1
         self._counts["episodes"] += 1
         self._step = 0

@@ -21,6 +21,7 @@ decision point within that run, so every record is traceable to its walk.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import time
 from collections.abc import Callable
@@ -33,8 +34,32 @@ from selfnav.collection.config import BACKENDS, CollectConfig
 from selfnav.collection.directory import job_manifest, prepare_directory
 from selfnav.collection.progress import CollectProgress
 from selfnav.collection.summary import CollectSummary
+from selfnav.data import records
+from selfnav.data.dataset import ShardEntry, shard_files, with_shard
+from selfnav.resources import check_disk, check_memory
 from selfnav.sim.kinematics import RobotConfig
+from selfnav.sim.usability import check_usable
 from selfnav.sim.world import World
+
+#: Disk a good record takes in a shard, at most (~960 bytes measured, unsupervised and
+#: expert alike, zstd level 1), and memory while its chunk is built (scans as float32
+#: and float64, the walk's buffers, the encoded shard).
+DISK_BYTES_PER_GOOD = 1_200
+MEMORY_BYTES_PER_GOOD = 12_000
+
+
+def forget_empty_job(out: Path) -> None:
+    """After a failed start, remove the manifest of a job that wrote no shard (so the
+    corrected rerun is not blocked), and ``out`` itself if that leaves it empty."""
+    try:
+        manifest = records.read_manifest(out)
+    except records.RecordError:
+        return
+    if manifest is None or manifest.shards or shard_files(out):
+        return
+    (out / records.MANIFEST_NAME).unlink(missing_ok=True)
+    with contextlib.suppress(OSError):
+        out.rmdir()
 
 
 def collect(
@@ -70,10 +95,65 @@ def collect(
         raise ValueError(f"workers must be a whole number > 0, got {workers!r}")
     if backend == "ray":
         import_ray()  # before anything is written
+
     out = Path(out)
     started = time.perf_counter()
+    check_usable(world, robot)
+    if not resume:
+        check_resources(out, config, config.good, workers)
     manifest = job_manifest(world, config, robot)
     done = prepare_directory(out, manifest, config, resume)
+    try:
+        if resume:
+            left = config.good - sum(int(stats["good"]) for stats in done.values())
+            check_resources(out, config, max(left, 0), workers)
+        summary = _run_chunks(
+            out,
+            world,
+            config,
+            manifest,
+            done,
+            workers,
+            backend,
+            robot,
+            address,
+            progress,
+            on_chunk,
+            started,
+        )
+    except BaseException:
+        forget_empty_job(out)
+        raise
+    summary.seconds = time.perf_counter() - started
+    return summary
+
+
+def check_resources(out: Path, config: CollectConfig, good: int, workers: int) -> None:
+    """Refuse a job whose shards cannot fit on the disk, or whose chunks cannot fit in
+    memory, before anything is written (the estimates are measured upper bounds)."""
+    check_disk(out, good * DISK_BYTES_PER_GOOD, f"--good {good:,}")
+    at_once = max(1, min(workers, -(-good // config.chunk_good)))
+    check_memory(
+        at_once * min(good, config.chunk_good) * MEMORY_BYTES_PER_GOOD,
+        f"--chunk-good {config.chunk_good:,} on {at_once} worker(s)",
+    )
+
+
+def _run_chunks(
+    out: Path,
+    world: World,
+    config: CollectConfig,
+    manifest: records.Manifest,
+    done: dict[int, dict[str, Any]],
+    workers: int,
+    backend: str,
+    robot: RobotConfig | None,
+    address: str | None,
+    progress: bool,
+    on_chunk: Callable[[dict[str, Any]], None] | None,
+    started: float,
+) -> CollectSummary:
+    """Run the chunks not ``done``, listing each shard in the manifest as it lands."""
     targets = config.chunk_targets()
     summary = CollectSummary(out, len(targets), resumed=len(done))
     for stats in done.values():
@@ -81,7 +161,12 @@ def collect(
     todo = [i for i in range(len(targets)) if i not in done]
     bar = CollectProgress(config, summary, started) if progress else None
 
-    def finished(stats: dict[str, Any]) -> None:
+    listed = records.read_manifest(out) or manifest
+
+    def finished(stats: dict[str, Any], entry: ShardEntry) -> None:
+        nonlocal listed
+        listed = with_shard(listed, entry)
+        records.write_manifest(out, listed)  # only this process writes the manifest
         summary.add(stats, new=True)
         if bar is not None:
             bar.update(stats)
@@ -93,11 +178,10 @@ def collect(
             run_ray(out, world, config, robot, todo, workers, address, finished)
         elif workers == 1 or len(todo) <= 1:
             for index in todo:
-                finished(write_chunk(out, world, config, index, robot))
+                finished(*write_chunk(out, world, config, index, robot))
         else:
             run_local(out, world, config, robot, todo, workers, finished)
     finally:
         if bar is not None:
             bar.close()
-    summary.seconds = time.perf_counter() - started
     return summary

@@ -42,7 +42,7 @@ class CollectSummary:
         self.good += int(stats["good"])
         self.records += int(stats["records"])
         for key, value in stats.items():
-            if key in ("chunk", "good", "records", "seconds", "mode", "folders"):
+            if key in ("chunk", "job", "good", "records", "seconds", "mode", "folders"):
                 continue
             self.counts[key] = self.counts.get(key, 0) + int(value)
         for name, value in stats["folders"].items():

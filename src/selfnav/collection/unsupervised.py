@@ -36,6 +36,7 @@ from numba import njit
 from numpy.typing import NDArray
 
 from selfnav.sim.compiled import Arena, at_goal, move, random_reset
+from selfnav.sim.shapes import WorldError
 
 # Indices into the walker's integer state.
 _NEED_RESET, _C, _N, _EPISODE, _GOOD = range(5)
@@ -43,6 +44,11 @@ _NEED_RESET, _C, _N, _EPISODE, _GOOD = range(5)
 COUNTERS = ("decisions", "collisions", "dead_ends", "goal_arrivals", "episodes", "bad")
 _DECISIONS, _COLLISIONS, _DEAD_ENDS, _GOAL_ARRIVALS, _EPISODES, _BAD = range(6)
 _ALL_TRIED = 0b1110  # bits 1..3: STRAIGHT, LEFT, RIGHT
+
+
+#: Longest confirmation horizon accepted (the paper's is 5; a walk that must survive
+#: more moves than this without a collision is never confirmed in a bounded arena).
+MAX_HORIZON = 1000
 
 
 @dataclass(frozen=True)
@@ -64,8 +70,11 @@ class PaperRules:
     def __post_init__(self) -> None:
         if isinstance(self.horizon, bool) or not isinstance(self.horizon, (int, np.integer)):
             raise ValueError(f"PaperRules.horizon must be an integer, got {self.horizon!r}")
-        if self.horizon < 0:
-            raise ValueError(f"PaperRules.horizon must be >= 0, got {self.horizon}")
+        if not 0 <= self.horizon <= MAX_HORIZON:
+            raise ValueError(
+                f"horizon must be in 0..{MAX_HORIZON} (the paper's is 5; a walk rarely "
+                f"survives more moves without a reset), got {self.horizon}"
+            )
 
 
 @dataclass(frozen=True)
@@ -314,7 +323,7 @@ class UnsupervisedWalker:
             trace,
         )
         if rows < 0:
-            raise RuntimeError("no start zone has room for the robot's bumper")
+            raise WorldError("no start zone has room for the robot's bumper")
         return int(rows)
 
     def _buffers(self, size: int) -> tuple:

@@ -72,6 +72,12 @@ class OutputBiasTable:
                     f"OutputBiasTable row {key!r} must be three finite (a, b) pairs, got {row!r}"
                 )
 
+    def max_bias(self) -> float:
+        """The largest ``x`` for which no factor is negative (0.5 for SPEC section 8's)."""
+        arr = np.asarray(list(self.coefficients.values()), dtype=float).reshape(-1, 2)
+        falling = arr[:, 1] < 0
+        return float(np.min(arr[falling, 0] / -arr[falling, 1])) if falling.any() else math.inf
+
     def factors(self, offset_deg: float, x: float) -> NDArray[np.float64]:
         """Factors (STRAIGHT, LEFT, RIGHT) for a heading offset from the goal, degrees."""
         off = float(offset_deg)
@@ -117,10 +123,18 @@ class CNNController:
             self.model = model if isinstance(model, Model) else load_model(model)
             self.spec = self.model.spec
         spec = self.spec
-        if output_bias is not None and not (math.isfinite(output_bias) and output_bias >= 0):
-            raise ValueError(f"output_bias must be a finite number >= 0, got {output_bias!r}")
-        self.output_bias = float(output_bias or 0.0)
         self.bias_table = bias_table or OutputBiasTable()
+        top = self.bias_table.max_bias()
+        if output_bias is not None and not (
+            isinstance(output_bias, (int, float))
+            and math.isfinite(output_bias)
+            and 0 <= output_bias <= top
+        ):
+            raise ValueError(
+                f"output_bias must be a number in 0..{top:g} (beyond it the bias table's "
+                f"factors turn negative), got {output_bias!r}"
+            )
+        self.output_bias = float(output_bias or 0.0)
         self.max_invalid_fraction = float(max_invalid_fraction)
         self.lidar = LidarConfig(
             beams=spec.beams, max_range_m=spec.max_range_m, fov_deg=spec.fov_deg

@@ -81,11 +81,16 @@ def load_controller(name_or_path: str | Path, **options: Any) -> Controller:
             the controller does not take. :class:`selfnav.model.ModelError` (a
             ``ValueError``) for a model directory that cannot be used.
     """
+    from selfnav.model.store import is_model_dir
+
     key = str(name_or_path)
     factory = CONTROLLERS.get(key.strip().lower()) if isinstance(name_or_path, str) else None
+    if factory is not None and is_model_dir(key):
+        raise ValueError(
+            f"{key!r} is both a built-in controller and a model here; write ./{key} for the "
+            "model, or run from another folder for the built-in"
+        )
     if factory is None:
-        from selfnav.model.store import is_model_dir
-
         if is_model_dir(key) or (key.endswith(".onnx") and Path(key).is_file()):
             from selfnav.controllers.cnn import CNNController
 

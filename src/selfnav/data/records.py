@@ -37,6 +37,7 @@ it) lives there. Readers here validate every shard and name the file at fault.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 from collections.abc import Iterator, Mapping
@@ -92,6 +93,23 @@ _STRING_COLUMNS = [f.name for f in SCHEMA if pa.types.is_string(f.type)]
 _SCALAR_COLUMNS = [name for name in COLUMNS if name != "ranges"]
 
 _CATEGORIES = {"sector": SECTORS, "decision": DECISIONS, "label": LABELS, "source": SOURCES}
+
+
+def _encode(table: pa.Table, compression: str) -> bytes:
+    """Parquet bytes of a validated table, with a CRC-32 checksum on every page."""
+    sink = pa.BufferOutputStream()
+    pq.write_table(
+        table,
+        sink,
+        compression=compression,
+        compression_level=1 if compression == "zstd" else None,
+        # Floats gain nothing from dictionaries; split bytes compress scans ~25 % better.
+        use_dictionary=_STRING_COLUMNS,
+        use_byte_stream_split=["ranges.list.element"],
+        write_statistics=_SCALAR_COLUMNS,
+        write_page_checksum=True,
+    )
+    return sink.getvalue().to_pybytes()
 
 
 def _same_columns(schema: pa.Schema) -> bool:
@@ -234,6 +252,31 @@ def write_shard(
             dead ends...), kept in its schema metadata for ``selfnav stats``.
         compression: Parquet codec.
     """
+    table = _validated(table_or_columns, name, stats)
+    directory = Path(directory)
+    final = directory / f"{name}{SHARD_SUFFIX}"
+    atomic.write_bytes(final, _encode(table, compression))
+    return final
+
+
+def encode_shard(
+    table_or_columns: pa.Table | Mapping[str, Any],
+    name: str,
+    stats: Mapping[str, Any] | None = None,
+    compression: str = "zstd",
+) -> bytes:
+    """The bytes of shard ``name`` (validated as :func:`write_shard` does), not yet written.
+
+    Writers that list their shards in a manifest hash these bytes before writing them,
+    so the content hash costs no second read of the file.
+    """
+    return _encode(_validated(table_or_columns, name, stats), compression)
+
+
+def _validated(
+    table_or_columns: pa.Table | Mapping[str, Any], name: str, stats: Mapping[str, Any] | None
+) -> pa.Table:
+    """The table a shard holds: checked columns, the format and ``stats`` in its metadata."""
     if not name or name[0] in "._" or not all(c.isalnum() or c in "-_" for c in name):
         raise RecordError(f"bad shard name {name!r}")
     table = (
@@ -253,21 +296,7 @@ def write_shard(
     if stats is not None:
         metadata[STATS_KEY] = json.dumps(dict(stats), sort_keys=True).encode()
     table = table.replace_schema_metadata(metadata)
-    directory = Path(directory)
-    directory.mkdir(parents=True, exist_ok=True)
-    final = directory / f"{name}{SHARD_SUFFIX}"
-    with atomic.atomic_path(final) as tmp, open(tmp, "wb") as handle:
-        pq.write_table(
-            table,
-            handle,
-            compression=compression,
-            compression_level=1 if compression == "zstd" else None,
-            # Floats gain nothing from dictionaries; split bytes compress scans ~25 % better.
-            use_dictionary=_STRING_COLUMNS,
-            use_byte_stream_split=["ranges.list.element"],
-            write_statistics=_SCALAR_COLUMNS,
-        )
-    return final
+    return table
 
 
 # -- reading -------------------------------------------------------------------
@@ -283,9 +312,12 @@ def list_shards(directory: str | os.PathLike) -> list[Path]:
     )
 
 
-def _open(path: Path) -> pq.ParquetFile:
+def _open(path: Path, content: bytes | None = None) -> pq.ParquetFile:
+    """Open a shard (from ``content``, its bytes already read, when given) and check its
+    format; every page's CRC-32 is verified as it is read."""
     try:
-        handle = pq.ParquetFile(path)
+        source: Any = path if content is None else pa.BufferReader(content)
+        handle = pq.ParquetFile(source, page_checksum_verification=True)
     except (pa.ArrowException, OSError) as exc:
         raise RecordError(f"{path}: corrupted or truncated Parquet shard ({exc})") from None
     schema = handle.schema_arrow
@@ -298,23 +330,33 @@ def _open(path: Path) -> pq.ParquetFile:
     return handle
 
 
-def shard_stats(path: str | os.PathLike) -> dict[str, Any]:
+def shard_stats(path: str | os.PathLike, content: bytes | None = None) -> dict[str, Any]:
     """The ``stats`` a shard was written with (empty if none)."""
-    raw = (_open(Path(path)).schema_arrow.metadata or {}).get(STATS_KEY)
-    return json.loads(raw) if raw else {}
+    raw = (_open(Path(path), content).schema_arrow.metadata or {}).get(STATS_KEY)
+    try:
+        stats = json.loads(raw) if raw else {}
+    except (ValueError, UnicodeDecodeError):
+        raise RecordError(f"{path}: unreadable stats in its metadata") from None
+    return stats if isinstance(stats, dict) else {}
 
 
-def read_shard(path: str | os.PathLike, columns: list[str] | None = None) -> pa.Table:
-    """Read and validate one shard; :class:`RecordError` names the file if it is damaged."""
+def read_shard(
+    path: str | os.PathLike, columns: list[str] | None = None, content: bytes | None = None
+) -> pa.Table:
+    """Read and validate one shard; :class:`RecordError` names the file if it is damaged.
+
+    This checks the shard's own structure and page checksums only; whether it belongs
+    to its directory, whole and unchanged, is :mod:`selfnav.data.dataset`'s job.
+    """
     path = Path(path)
     if columns is not None:
         unknown = set(columns) - set(COLUMNS)
         if unknown:
             raise RecordError(f"unknown column(s) {sorted(unknown)}; expected {list(COLUMNS)}")
-    handle = _open(path)
+    handle = _open(path, content)
     try:
         table = handle.read(columns=columns)
-    except (pa.ArrowException, OSError) as exc:
+    except (pa.ArrowException, OSError, ValueError) as exc:
         raise RecordError(f"{path}: corrupted Parquet shard ({exc})") from None
     if table.num_rows != handle.metadata.num_rows:
         raise RecordError(
@@ -370,18 +412,27 @@ def folder_names(table: pa.Table) -> np.ndarray:
 
 
 # -- manifest ------------------------------------------------------------------
+#: Version of ``_manifest.json``: 1 named the job; 2 also lists every shard (name,
+#: records, good records, size and SHA-256 of its bytes) so a directory verifies itself.
+MANIFEST_VERSION = 2
+
+
 @dataclass(frozen=True)
 class Manifest:
-    """What a records directory holds: the job that wrote it.
+    """What a records directory holds: the job that wrote it, and (version 2) its shards.
 
     Attributes:
         world_id: :attr:`selfnav.sim.world.World.world_id` of the world collected in.
-        mode: ``unsupervised`` or ``expert``.
+        mode: ``unsupervised`` or ``expert`` (a collection job), or ``human`` (shards
+            appended by ``selfnav drive`` or ``bag import``, no target).
         seed: the job's seed; chunk ``i`` uses ``SeedSequence(seed).spawn`` child ``i``.
-        good: target number of good records in the directory.
-        chunk_good: good records per chunk (one shard per chunk).
+        good: target number of good records in the directory (0: no target).
+        chunk_good: good records per chunk (one shard per chunk; 0: no chunks).
         options: everything else that changes the records (horizon, depth, ...).
         format: the records' format version.
+        shards: one entry per shard written, in the order written (see
+            :class:`selfnav.data.dataset.ShardEntry`).
+        version: :data:`MANIFEST_VERSION` when written by this selfnav.
     """
 
     world_id: str
@@ -391,14 +442,28 @@ class Manifest:
     chunk_good: int
     options: dict[str, Any] = field(default_factory=dict)
     format: str = FORMAT
+    shards: list[dict[str, Any]] = field(default_factory=list)
+    version: int = MANIFEST_VERSION
 
     def to_json(self) -> str:
         """Canonical JSON text."""
         return json.dumps(asdict(self), indent=1, sort_keys=True) + "\n"
 
+    def identity(self) -> dict[str, Any]:
+        """The job, without what it has written so far."""
+        data = asdict(self)
+        del data["shards"], data["version"]
+        return data
+
+    @property
+    def job_hash(self) -> str:
+        """A short hash of :meth:`identity`; every shard of the job carries it in its stats."""
+        text = json.dumps(self.identity(), sort_keys=True, default=str)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
     def mismatches(self, other: Manifest) -> list[str]:
-        """Fields on which two manifests differ, as ``name: this != other`` lines."""
-        mine, theirs = asdict(self), asdict(other)
+        """Fields of the job on which two manifests differ, as ``name: this != other``."""
+        mine, theirs = self.identity(), other.identity()
         return [f"{k}: {mine[k]!r} != {theirs[k]!r}" for k in mine if mine[k] != theirs[k]]
 
 
@@ -407,17 +472,54 @@ def write_manifest(directory: str | os.PathLike, manifest: Manifest) -> Path:
     return atomic.write_text(Path(directory) / MANIFEST_NAME, manifest.to_json())
 
 
+_MANIFEST_TYPES = {
+    "world_id": str,
+    "mode": str,
+    "seed": int,
+    "good": int,
+    "chunk_good": int,
+    "options": dict,
+    "format": str,
+    "shards": list,
+    "version": int,
+}
+
+
 def read_manifest(directory: str | os.PathLike) -> Manifest | None:
-    """The directory's manifest, ``None`` if it has none; a clear error if it is damaged."""
+    """The directory's manifest, ``None`` if it has none; a clear error if it is damaged.
+
+    A manifest without ``version`` is a version-1 one (it lists no shards).
+    """
     path = Path(directory) / MANIFEST_NAME
     if not path.exists():
         return None
     try:
-        data = json.loads(path.read_text())
-        if data.get("format") != FORMAT:
-            raise RecordError(
-                f"{path}: records format {data.get('format')!r}, this selfnav reads {FORMAT!r}"
-            )
+        data = json.loads(path.read_bytes().decode("utf-8"))
+    except (ValueError, RecursionError, OSError) as exc:
+        raise RecordError(f"{path}: not a selfnav manifest ({_short(exc)})") from None
+    if not isinstance(data, dict):
+        raise RecordError(f"{path}: not a selfnav manifest (not a JSON object)")
+    data.setdefault("version", 1)
+    for key, kind in _MANIFEST_TYPES.items():
+        value = data.get(key)
+        if key in data and (not isinstance(value, kind) or isinstance(value, bool)):
+            raise RecordError(f"{path}: not a selfnav manifest ({key!r} is not a {kind.__name__})")
+    if data["version"] > MANIFEST_VERSION:
+        raise RecordError(
+            f"{path}: manifest version {data['version']}, written by a newer selfnav "
+            f"(this one reads up to {MANIFEST_VERSION})"
+        )
+    if data.get("format") != FORMAT:
+        raise RecordError(
+            f"{path}: records format {data.get('format')!r}, this selfnav reads {FORMAT!r}"
+        )
+    try:
         return Manifest(**data)
-    except (json.JSONDecodeError, TypeError, AttributeError) as exc:
+    except TypeError as exc:
         raise RecordError(f"{path}: not a selfnav manifest ({exc})") from None
+
+
+def _short(exc: BaseException) -> str:
+    """An exception's message cut to one short line."""
+    text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+    return text if len(text) <= 120 else text[:117] + "..."

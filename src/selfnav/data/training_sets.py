@@ -30,6 +30,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from selfnav.data.dataset import open_dataset
 from selfnav.data.images import augment, scan_to_image
 from selfnav.decision import Decision
 from selfnav.vocabulary import DECISIONS, FOLDERS, SECTORS, folder_name
@@ -137,7 +138,7 @@ class RecordIndex:
 
     sector: NDArray[np.str_]
     decision: NDArray[np.str_]
-    table: Any  # pyarrow.Table or pyarrow.dataset.Dataset to ``take`` full rows from
+    table: Any  # pyarrow.Table, or a verified Dataset, to ``take`` full rows from
     positions: NDArray[np.int64]  # row of each matching record in ``table``
 
     def fetch(self, rows: NDArray[np.int64]) -> tuple[NDArray, NDArray, NDArray]:
@@ -149,7 +150,7 @@ class RecordIndex:
         if isinstance(self.table, pa.Table):
             taken = self.table.select(columns).take(where)
         else:
-            taken = _take_by_shard(self.table, self.positions[rows], columns)
+            taken = self.table.take(self.positions[rows], columns)
         col = taken.column("ranges").combine_chunks()
         beams = col.type.list_size
         ranges = col.flatten().to_numpy(zero_copy_only=False).reshape(-1, beams)
@@ -158,69 +159,27 @@ class RecordIndex:
         return ranges.astype(np.float64), bearing, goal
 
 
-def _take_by_shard(dataset: Any, positions: NDArray[np.int64], columns: list[str]) -> Any:
-    """``dataset.take`` one shard at a time, so only one shard's scans are in memory."""
-    import pyarrow as pa
-
-    order = np.argsort(positions, kind="stable")
-    fragments = list(dataset.get_fragments())
-    sizes = np.array([f.count_rows() for f in fragments], dtype=np.int64)
-    bounds = np.concatenate(([0], np.cumsum(sizes)))
-    wanted = positions[order]
-    shard_of = np.searchsorted(bounds, wanted, side="right") - 1
-    parts = []
-    for k in np.unique(shard_of):
-        local = wanted[shard_of == k] - bounds[k]
-        parts.append(fragments[k].take(pa.array(local, type=pa.int64()), columns=columns))
-    taken = pa.concat_tables(parts)
-    inverse = np.empty_like(order)
-    inverse[order] = np.arange(len(order))
-    return taken.take(pa.array(inverse, type=pa.int64()))
-
-
 def open_records(
     source: str | Path | Any,
     sources: tuple[str, ...] = ("unsupervised",),
     label: str = "good",
+    allow_partial: bool = False,
 ) -> RecordIndex:
-    """Index the ``label`` records of the given sources in a Parquet directory or table."""
+    """Index the ``label`` records of the given sources in a records directory or table.
+
+    A directory is read through :func:`selfnav.data.dataset.open_dataset`: complete,
+    listed and verified, or (``allow_partial``) what verifies.
+    """
     import pyarrow as pa
     import pyarrow.compute as pc
-    import pyarrow.dataset as ds
 
+    meta_columns = ["sector", "decision", "label", "source"]
     if isinstance(source, (str, Path)):
-        path = Path(source)
-        if not path.exists():
-            raise ValueError(f"{path}: no such records directory")
-        # Shards only: pyarrow would also try a writer's leftover temporary files.
-        shards = sorted(
-            str(p)
-            for p in (path.iterdir() if path.is_dir() else [path])
-            if p.name.endswith(".parquet") and p.name[0] not in "._" and p.is_file()
-        )
-        if not shards:
-            raise ValueError(f"{path}: no Parquet record shards (*.parquet) there")
-        try:
-            dataset = ds.dataset(shards, format="parquet")
-        except (pa.ArrowInvalid, OSError) as exc:
-            raise ValueError(f"{path}: not a directory of Parquet records ({exc})") from None
-        needed = {
-            "ranges",
-            "bearing_deg",
-            "goal_bearing_deg",
-            "sector",
-            "decision",
-            "label",
-            "source",
-        }
-        missing = needed - set(dataset.schema.names)
-        if missing:
-            raise ValueError(f"{path}: records lack columns {sorted(missing)}")
-        table = dataset
-        meta = dataset.to_table(columns=["sector", "decision", "label", "source"])
+        table: Any = open_dataset(source, allow_partial=allow_partial)
+        meta = table.read(meta_columns)
     else:
         table = source
-        meta = source.select(["sector", "decision", "label", "source"])
+        meta = source.select(meta_columns)
     mask = pc.and_(
         pc.equal(meta["label"], label), pc.is_in(meta["source"], pa.array(list(sources)))
     )
@@ -241,15 +200,20 @@ def build_training_set(
     sources: tuple[str, ...] = ("unsupervised",),
     downsampling: Literal["stride", "min"] = "stride",
     quotas: dict[str, int] | None = None,
+    allow_partial: bool = False,
 ) -> TrainingSet:
     """Draw a training set from records (see the module docstring for the kinds).
+
+    ``allow_partial``: read a directory's verified shards even if it is incomplete
+    (:func:`selfnav.data.dataset.open_dataset`); what was let through is in
+    ``summary["partial_data"]``.
 
     Raises:
         ValueError: a folder with a quota has no good record at all (nothing to
             augment from); the message names the folder.
     """
     if not isinstance(records, RecordIndex):
-        records = open_records(records, sources)
+        records = open_records(records, sources, allow_partial=allow_partial)
     quotas = quotas or folder_quotas(kind, bias_percent, per_decision)
     rng = np.random.default_rng(seed)
     folder_of = np.char.add(
@@ -309,6 +273,9 @@ def build_training_set(
         "seed": int(seed),
         "counts": counts,
     }
+    notes = getattr(records.table, "notes", None)
+    if notes:
+        summary["partial_data"] = list(notes)
     return TrainingSet(images[order], labels[order], folders[order], is_aug[order], counts, summary)
 
 

@@ -18,6 +18,7 @@ function with no dead weights. Pooling floors odd widths, as MATLAB does
 
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import dataclass
 from typing import Literal
@@ -131,21 +132,49 @@ class ModelSpec:
 
     @classmethod
     def from_dict(cls, raw: object) -> ModelSpec:
+        """A spec read from model.json, checked field by field (whole numbers where whole,
+        finite and positive where physical)."""
         if not isinstance(raw, dict):
             raise ModelError("model.json: 'image' must be an object")
-        try:
-            return cls(
-                rows=int(raw["rows"]),
-                width=int(raw["width"]),
-                downsampling=raw.get("downsampling", "stride"),
-                beams=int(raw.get("beams", 667)),
-                max_range_m=float(raw.get("max_range_m", 5.6)),
-                fov_deg=float(raw.get("fov_deg", 240.0)),
+
+        def whole(key: str, default: int | None = None) -> int:
+            value = raw.get(key, default)
+            if value is None:
+                raise ModelError(f"model.json: 'image.{key}' is missing")
+            if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
+                raise ModelError(
+                    f"model.json: 'image.{key}' must be a whole number > 0, got {value!r}"
+                )
+            return value
+
+        def positive(key: str, default: float) -> float:
+            value = raw.get(key, default)
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, (int, float))
+                or not (math.isfinite(value) and value > 0)
+            ):
+                raise ModelError(
+                    f"model.json: 'image.{key}' must be a finite number > 0, got {value!r}"
+                )
+            return float(value)
+
+        downsampling = raw.get("downsampling", "stride")
+        if downsampling not in ("stride", "min"):
+            raise ModelError(
+                f"model.json: 'image.downsampling' must be 'stride' or 'min', got {downsampling!r}"
             )
-        except (KeyError, TypeError, ValueError) as exc:
-            if isinstance(exc, ModelError):
-                raise
-            raise ModelError(f"model.json: bad 'image' field: {exc}") from None
+        fov = positive("fov_deg", 240.0)
+        if fov > 360:
+            raise ModelError(f"model.json: 'image.fov_deg' must be <= 360, got {fov!r}")
+        return cls(
+            rows=whole("rows"),
+            width=whole("width"),
+            downsampling=downsampling,
+            beams=whole("beams", 667),
+            max_range_m=positive("max_range_m", 5.6),
+            fov_deg=fov,
+        )
 
 
 #: How pixels are made and fed, written into every model.json so a robot can check.

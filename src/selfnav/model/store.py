@@ -88,8 +88,13 @@ def save_model(
     arrays = {k: np.ascontiguousarray(v, dtype=np.float32) for k, v in tensors.items()}
     _check_tensors(spec, arrays, "tensors to save")
     weights = directory / WEIGHTS_FILE
-    with atomic.atomic_path(weights) as tmp:
-        save_file(arrays, str(tmp), metadata={"format": MODEL_FORMAT})
+    from safetensors import SafetensorError
+
+    try:
+        with atomic.atomic_path(weights) as tmp:
+            save_file(arrays, str(tmp), metadata={"format": MODEL_FORMAT})
+    except SafetensorError as exc:  # e.g. a full disk, reported as the library's own error
+        raise OSError(f"cannot write {weights} ({exc})") from None
     meta = dict(metadata or {})
     meta.update(
         {
@@ -140,15 +145,20 @@ def load_model(directory: str | Path) -> Model:
     if not meta_path.is_file():
         raise ModelError(f"{directory}: not a model directory (no {META_FILE})")
     try:
-        meta = json.loads(meta_path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ModelError(f"{meta_path}: not valid JSON ({exc})") from None
+        meta = json.loads(meta_path.read_bytes().decode("utf-8"))
+    except (ValueError, RecursionError) as exc:
+        raise ModelError(f"{meta_path}: not valid UTF-8 JSON ({str(exc)[:100]})") from None
     if not isinstance(meta, dict):
         raise ModelError(f"{meta_path}: expected a JSON object")
     parse_format(meta.get("format"))
     spec = ModelSpec.from_dict(meta.get("image"))
-    info = meta.get("weights") or {}
-    weights = directory / str(info.get("file", WEIGHTS_FILE))
+    info = meta.get("weights", {})
+    if not isinstance(info, dict):
+        raise ModelError(f"{meta_path}: 'weights' must be an object (file, sha256), got {info!r}")
+    name = info.get("file", WEIGHTS_FILE)
+    if not isinstance(name, str) or not name or Path(name).name != name:
+        raise ModelError(f"{meta_path}: 'weights.file' must be a file name, got {name!r}")
+    weights = directory / name
     if not weights.is_file():
         raise ModelError(f"{directory}: weights file {weights.name} is missing")
     expected_sha = info.get("sha256")

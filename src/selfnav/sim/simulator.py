@@ -20,6 +20,8 @@ from selfnav.sim.collision import rectangle_clearance, sweep_many
 from selfnav.sim.compass import CompassConfig, read_bearing_deg
 from selfnav.sim.kinematics import RobotConfig
 from selfnav.sim.lidar import Lidar, LidarConfig
+from selfnav.sim.shapes import WorldError
+from selfnav.sim.usability import check_usable, zone_room
 from selfnav.sim.world import World
 
 #: The robot "reaches the goal end" within this distance of the far wall, metres.
@@ -78,8 +80,10 @@ class Simulator:
         )
         self._goal_axis = (gx, gy)
         self._goal_limit = float((corners @ np.array([gx, gy])).max()) - goal_margin_m
-        zone = world.start_zones[0]
-        self._pose = self._checked(Pose(zone.x, zone.y, bearing_to_yaw(self.goal_bearing_deg)))
+        check_usable(world, self.robot)
+        # The first start zone's centre, or the grid point nearest it with room to stand.
+        x, y = zone_room(world, world.start_zones[0], self.robot)[0]
+        self._pose = self._checked(Pose(float(x), float(y), bearing_to_yaw(self.goal_bearing_deg)))
 
     # -- state ---------------------------------------------------------------
     @property
@@ -132,7 +136,7 @@ class Simulator:
             if self.fits(candidate):
                 self._pose = candidate
                 return candidate
-        raise RuntimeError("no start zone has room for the robot's bumper")
+        raise WorldError("no start zone has room for the robot's bumper")
 
     # -- sensing -------------------------------------------------------------
     def scan(self) -> NDArray[np.float64]:

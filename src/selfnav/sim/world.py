@@ -173,6 +173,8 @@ class World:
             raise WorldError(
                 f"{source}: not valid JSON ({exc.msg} at line {exc.lineno}, column {exc.colno})"
             ) from None
+        except RecursionError:
+            raise WorldError(f"{source}: JSON nested too deeply to be a world") from None
         try:
             return cls.from_dict(data)
         except WorldError as exc:
@@ -187,9 +189,15 @@ class World:
         """Read and validate a ``selfnav-world/1`` JSON file."""
         path = Path(path)
         try:
-            text = path.read_text()
+            raw = path.read_bytes()
         except OSError as exc:
             raise WorldError(f"{path}: cannot read ({exc.strerror})") from None
+        try:
+            text = raw.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise WorldError(
+                f"{path}: not UTF-8 text (byte {exc.start}); a world file is UTF-8 JSON"
+            ) from None
         return cls.from_json(text, source=str(path))
 
     @property

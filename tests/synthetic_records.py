@@ -13,7 +13,7 @@ import numpy as np
 import pyarrow as pa
 
 from selfnav import Simulator, World
-from selfnav.data import records
+from selfnav.data import dataset, records
 from selfnav.frames import yaw_to_bearing_deg
 
 
@@ -50,10 +50,9 @@ def make_records(
 
 
 def write_records(directory: Path, table: pa.Table, shards: int = 2) -> Path:
-    """Write ``table`` as Parquet shards in ``directory``."""
-    directory.mkdir(parents=True, exist_ok=True)
+    """Write ``table`` as Parquet shards in ``directory``, listed in its manifest."""
     bounds = np.linspace(0, len(table), shards + 1).astype(int)
     for k in range(shards):
         part = table.slice(bounds[k], bounds[k + 1] - bounds[k])
-        records.write_shard(directory, part, f"part-{k:05d}")
+        dataset.append_shard(directory, part, f"part-{k:05d}")
     return directory

@@ -117,5 +117,5 @@ def test_an_empty_folder_is_named_in_the_error(records_dir):
 def test_missing_or_foreign_directories_are_clear_errors(tmp_path):
     with pytest.raises(ValueError, match="no such records directory"):
         build_training_set(tmp_path / "nowhere")
-    with pytest.raises(ValueError, match="no Parquet record shards"):
+    with pytest.raises(ValueError, match="no record shards"):
         build_training_set(tmp_path)

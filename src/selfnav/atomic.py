@@ -60,6 +60,12 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
         with open(tmp, "rb+") as handle:
             os.fsync(handle.fileno())
         os.replace(tmp, final)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        if exc.filename is not None or exc.errno is None:
+            raise
+        # Errors such as a full disk come without a file name: name the destination.
+        raise OSError(exc.errno, f"cannot write {final}: {exc.strerror or exc}") from None
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
@@ -111,3 +117,34 @@ def remove_partial_files(directory: str | os.PathLike) -> int:
             path.unlink(missing_ok=True)
         count += 1
     return count
+
+
+def append_line(path: str | os.PathLike, line: str) -> None:
+    """Append one line to a log so that it lands whole or not at all.
+
+    The line goes out in one ``write`` on an ``O_APPEND`` descriptor; if that write
+    fails or is short (a full disk), the file is cut back to its old length, so a
+    reader never sees half a line fused with the next one. A log whose last line a
+    killed writer left unfinished gets a newline first, for the same reason.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    data = (line.rstrip("\n") + "\n").encode("utf-8")
+    fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+    try:
+        size = os.fstat(fd).st_size
+        if size:
+            with open(path, "rb") as handle:
+                handle.seek(size - 1)
+                if handle.read(1) != b"\n":
+                    data = b"\n" + data
+        try:
+            written = os.write(fd, data)
+        except OSError:
+            os.ftruncate(fd, size)
+            raise
+        if written != len(data):
+            os.ftruncate(fd, size)
+            raise OSError(28, f"{path}: short write (disk full?); the line was not logged")
+    finally:
+        os.close(fd)

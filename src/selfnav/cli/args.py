@@ -155,3 +155,14 @@ def output_path(text: str) -> Path:
     if not text.strip():
         raise argparse.ArgumentTypeError("expected a path, got an empty string")
     return Path(text)
+
+
+def check_output_dir(path: Path, flag: str = "--out") -> None:
+    """Refuse, before any work, an output directory that cannot be one: an existing file,
+    or a path under a file."""
+    for part in (path, *path.parents):
+        if part.exists():
+            if not part.is_dir():
+                what = "is a file" if part == path else f"is under the file {part}"
+                raise ValueError(f"{flag} {path}: {what}, not a directory")
+            return

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from selfnav.cli.args import (
     capped_workers,
+    check_output_dir,
     config_argument,
     config_from,
     finite,
@@ -54,6 +55,7 @@ def run(args: argparse.Namespace) -> int:
     from selfnav.collection import collect
     from selfnav.sim.world import World
 
+    check_output_dir(args.out)
     config = config_from(args, CollectConfig)
     world = World.load(args.world) if args.world else World.generate(seed=0)
     summary = collect(

@@ -11,6 +11,7 @@ import argparse
 import json
 from pathlib import Path
 
+from selfnav import atomic
 from selfnav.cli.args import positive_int
 from selfnav.controllers import GreedyController
 from selfnav.evaluation.rollout import drive
@@ -51,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
         "path_length_m": round(float(run_.path_length_m.sum()), 3),
         "northward_m": round(float((run_.ends[:, 1] - run_.starts[:, 1]).sum()), 3),
     }
-    (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+    atomic.write_json(out / "summary.json", summary)
     run_.save(out / "run.npz")
     save_png(
         arena_figure(

@@ -12,7 +12,15 @@ import argparse
 import os
 from pathlib import Path
 
-from selfnav.cli.args import capped_workers, finite, non_negative_int, positive_int, world_from_args
+from selfnav.cli.args import (
+    capped_workers,
+    check_output_dir,
+    finite,
+    non_negative_int,
+    output_path,
+    positive_int,
+    world_from_args,
+)
 from selfnav.evaluation.protocol import PAPER_DECISIONS
 
 
@@ -27,7 +35,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "controller", metavar="CONTROLLER", help="model directory, .onnx file, or controller name"
     )
-    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory")
+    p.add_argument("--out", type=output_path, required=True, metavar="DIR", help="output directory")
     p.add_argument("--output-bias", type=finite, metavar="X", help="CNN output bias x (0..0.25)")
     p.add_argument(
         "--decisions",
@@ -57,6 +65,7 @@ def run(args: argparse.Namespace) -> int:
     from selfnav.evaluation.protocol import evaluate, save_evaluation
     from selfnav.viz.plots import plot_trajectories
 
+    check_output_dir(args.out)
     options = {}
     if args.output_bias is not None:
         if args.output_bias < 0:

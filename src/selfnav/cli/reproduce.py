@@ -16,7 +16,7 @@ import os
 import sys
 from pathlib import Path
 
-from selfnav.cli.args import capped_workers, positive_int
+from selfnav.cli.args import capped_workers, check_output_dir, positive_int
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -65,6 +65,7 @@ def run(args: argparse.Namespace) -> int:
     from selfnav.reproduce import get_profile, reproduce
     from selfnav.reproduce.profiles import parse_setting
 
+    check_output_dir(args.out)
     overrides = dict(parse_setting(s) for s in args.set)
     if args.seeds is not None:
         overrides["seeds"] = args.seeds

@@ -101,13 +101,21 @@ def run(args: argparse.Namespace) -> int:
     from selfnav.model.spec import ModelSpec
     from selfnav.model.training import profile, train_and_save
 
+    check_out(args.out, args.data, args.force)
+    config = profile(
+        args.profile,
+        epochs=args.epochs,
+        learning_rate=args.learning_rate,
+        batch_size=args.batch_size,
+        threads=args.threads,
+        seed=args.seed,
+    )
     try:
         import torch  # noqa: F401
     except ImportError:
         raise ValueError(
             "training needs PyTorch: pip install 'selfnav[train]' (or torch==2.x CPU build)"
         ) from None
-    check_out(args.out, args.data, args.force)
     kind: Kind = args.kind or (
         "biased"
         if args.bias is not None
@@ -130,14 +138,6 @@ def run(args: argparse.Namespace) -> int:
     report_partial("train", data.summary.get("partial_data", []))
     print(f"training set: {kind}, {args.source} records, {len(data)} {spec.image_type} images")
     print(data.table())
-    config = profile(
-        args.profile,
-        epochs=args.epochs,
-        learning_rate=args.learning_rate,
-        batch_size=args.batch_size,
-        threads=args.threads,
-        seed=args.seed,
-    )
     # Built under a hidden name beside --out and published whole: a failed run (or a
     # full disk) leaves an existing --out as it was.
     built = atomic.temporary_name(args.out)

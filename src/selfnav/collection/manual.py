@@ -106,7 +106,8 @@ class ManualSession:
         if not self._rows or self.out is None:
             self._rows.clear()
             return None
-        from selfnav.data.records import decision_table, write_shard
+        from selfnav.data.dataset import append_shard
+        from selfnav.data.records import decision_table
 
         ranges, x, y, yaw, bearing, decision, good, episode, step = zip(*self._rows, strict=True)
         table = decision_table(
@@ -122,7 +123,7 @@ class ManualSession:
             episodes=episode,
             steps=step,
         )
-        shard = write_shard(
+        shard = append_shard(
             self.out, table, f"human-{self.seed}-{self._first_shard + len(self.shards):05d}"
         )
         self.shards.append(shard)

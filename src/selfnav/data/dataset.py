@@ -135,7 +135,8 @@ def write_listed_shard(
 def with_shard(manifest: records.Manifest, entry: ShardEntry) -> records.Manifest:
     """``manifest`` listing ``entry`` (replacing an older entry of the same name)."""
     kept = [s for s in manifest.shards if s.get("name") != entry.name]
-    return replace(manifest, shards=[*kept, entry.to_dict()])
+    shards = sorted([*kept, entry.to_dict()], key=lambda s: str(s.get("name")))
+    return replace(manifest, shards=shards)
 
 
 def list_shard(directory: str | os.PathLike, entry: ShardEntry) -> records.Manifest:
@@ -195,8 +196,11 @@ def shard_files(directory: Path) -> list[Path]:
 
 
 def entries_of(manifest: records.Manifest, where: Path) -> list[ShardEntry]:
-    """The manifest's shard list, checked (no duplicates)."""
-    entries = [ShardEntry.from_dict(s, where) for s in manifest.shards]
+    """The manifest's shard list, checked (no duplicates), in name order: the order
+    records are read in."""
+    entries = sorted(
+        (ShardEntry.from_dict(s, where) for s in manifest.shards), key=lambda e: e.name
+    )
     names = [e.name for e in entries]
     if len(set(names)) != len(names):
         raise DatasetError(f"{where}: a shard is listed twice")

@@ -9,6 +9,8 @@ id truncates after 1,000 decisions.
 
 from __future__ import annotations
 
+import math
+from collections.abc import Mapping
 from typing import Any, Literal
 
 import gymnasium as gym
@@ -19,7 +21,7 @@ from numpy.typing import NDArray
 from selfnav.data.images import image_width, scan_to_image
 from selfnav.decision import Decision
 from selfnav.frames import Pose, goal_direction
-from selfnav.readings import usable_ranges
+from selfnav.readings import check_bearings, check_scan, usable_ranges
 from selfnav.sim.lidar import LidarConfig
 from selfnav.sim.simulator import Simulator
 from selfnav.sim.world import World
@@ -70,6 +72,13 @@ class ArenaEnv(gym.Env):
             raise ValueError(f"reward must be 'progress' or 'sparse', got {reward!r}")
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        for name, value in (("collision_penalty", collision_penalty), ("goal_bonus", goal_bonus)):
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, (int, float))
+                or not (math.isfinite(value) and value >= 0)
+            ):
+                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
         if isinstance(world, str):
             world = World.load(world)
         self.world = world if world is not None else World.generate(seed=world_seed)
@@ -100,11 +109,12 @@ class ArenaEnv(gym.Env):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[Any, dict[str, Any]]:
-        """Start an episode in a random start zone, or at ``options["pose"]`` (x, y, yaw)."""
+        """Start an episode in a random start zone, or at ``options["pose"]``: a
+        :class:`selfnav.Pose` or ``(x, y, yaw)``. Any other option is refused."""
+        pose = _reset_pose(options)
         super().reset(seed=seed)
         self.sim.rng = self.np_random  # every draw comes from the env's own generator
-        pose = (options or {}).get("pose")
-        self.sim.reset(Pose.from_array(pose) if pose is not None else None)
+        self.sim.reset(pose)
         return self._observe(), self._info()
 
     def step(self, action: int) -> tuple[Any, float, bool, bool, dict[str, Any]]:
@@ -118,12 +128,18 @@ class ArenaEnv(gym.Env):
         if result.reached_goal:
             reward += self.goal_bonus
         terminated = result.collided or result.reached_goal
+        observation = self._observe()
         info = self._info() | {
             "collided": result.collided,
             "reached_goal": result.reached_goal,
             "path_length_m": result.path_length_m,
         }
-        return self._observe(), reward, terminated, False, info
+        # The one rule for bad sensor data: a scan a controller would refuse stops the
+        # episode (truncated), saying why, instead of feeding the agent open space.
+        fault = self._sensor_fault()
+        if fault is not None:
+            info["sensor_fault"] = fault
+        return observation, reward, terminated, fault is not None, info
 
     def render(self) -> NDArray[np.uint8] | None:
         """A top-down RGB picture of the robot, its scan and the boxes around it."""
@@ -150,6 +166,38 @@ class ArenaEnv(gym.Env):
             lidar=self.sim.lidar.config,
         )
 
+    def _sensor_fault(self) -> str | None:
+        try:
+            check_scan(self._ranges, self.sim.lidar.config.beams)
+            check_bearings(self._bearing, self.sim.goal_bearing_deg)
+        except ValueError as exc:
+            return str(exc)
+        return None
+
     def _info(self) -> dict[str, Any]:
         p = self.sim.pose
         return {"x": p.x, "y": p.y, "yaw": p.yaw, "bearing_deg": self._bearing}
+
+
+def _reset_pose(options: Any) -> Pose | None:
+    """The pose ``reset`` was asked for (``None``: a random start), or a clear refusal."""
+    if options is None:
+        return None
+    if not isinstance(options, Mapping):
+        raise ValueError(
+            f"reset options must be a dict such as {{'pose': (x, y, yaw)}}, got "
+            f"{type(options).__name__}"
+        )
+    unknown = sorted(map(str, set(options) - {"pose"}))
+    if unknown:
+        raise ValueError(f"unknown reset option(s) {unknown}; the one option is 'pose'")
+    pose = options.get("pose")
+    if pose is None or isinstance(pose, Pose):
+        return pose
+    try:
+        values = np.asarray(pose, dtype=np.float64)
+    except (TypeError, ValueError):
+        values = np.empty(0)
+    if values.shape != (3,) or not np.all(np.isfinite(values)):
+        raise ValueError(f"options['pose'] must be (x, y, yaw), three finite numbers; got {pose!r}")
+    return Pose(*(float(v) for v in values))

@@ -6,6 +6,7 @@ the robot collides or reaches the goal end; record every decision.
 
 from __future__ import annotations
 
+import zipfile
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
@@ -73,8 +74,12 @@ class Trajectory:
                 if found != RUN_FORMAT:
                     raise ValueError(f"{path}: not a {RUN_FORMAT} run (format {found!r})")
                 values = {f.name: data[f.name] for f in fields(cls)}
-        except (OSError, KeyError, EOFError) as exc:
+        except (OSError, KeyError, EOFError, zipfile.BadZipFile) as exc:
             raise ValueError(f"{path}: cannot read run ({exc})") from None
+        except ValueError as exc:  # a damaged array inside the archive
+            if str(exc).startswith(str(path)):
+                raise
+            raise ValueError(f"{path}: cannot read run ({str(exc)[:100]})") from None
         values["goal_bearing_deg"] = float(values["goal_bearing_deg"])
         values["decision_period_s"] = float(values["decision_period_s"])
         return cls(**values)

@@ -137,7 +137,11 @@ class OnnxNet:
         meta = self.session.get_modelmeta().custom_metadata_map
         if SPEC_KEY not in meta:
             raise ModelError(f"{path}: an ONNX file, but not a selfnav model (no {SPEC_KEY})")
-        self.spec = ModelSpec.from_dict(json.loads(meta[SPEC_KEY]))
+        try:
+            raw_spec = json.loads(meta[SPEC_KEY])
+        except (ValueError, RecursionError):
+            raise ModelError(f"{path}: {SPEC_KEY} metadata is not JSON") from None
+        self.spec = ModelSpec.from_dict(raw_spec)
         inputs, outputs = self.session.get_inputs(), self.session.get_outputs()
         want_in = ["n", self.spec.rows, self.spec.width]
         if (
@@ -155,6 +159,31 @@ class OnnxNet:
                 f"{len(CLASSES)} decision probabilities"
             )
         self._input = inputs[0].name
+        self._probe(path)
+
+    def _probe(self, path: Path) -> None:
+        """Run the network on a few fixed images and refuse it unless every output is a
+        probability distribution (finite, >= 0, summing to 1): a crafted or broken file
+        must not drive a robot."""
+        rng = np.random.default_rng(0)
+        shape = (4, self.spec.rows, self.spec.width)
+        probe = rng.integers(0, 256, size=shape, dtype=np.uint8)
+        probe[0] = 255  # open space
+        probe[1] = 0  # everything touching
+        try:
+            out = np.asarray(self.session.run(None, {self._input: probe})[0], dtype=np.float64)
+        except Exception as exc:  # onnxruntime raises its own exception types
+            raise ModelError(f"{path}: fails on a probe input ({str(exc)[:100]})") from None
+        if (
+            out.shape != (len(probe), len(CLASSES))
+            or not np.all(np.isfinite(out))
+            or np.any(out < 0)
+            or not np.allclose(out.sum(axis=1), 1.0, atol=1e-3)
+        ):
+            raise ModelError(
+                f"{path}: outputs on a probe input are not decision probabilities "
+                "(NaN, negative, or not summing to 1)"
+            )
 
     def probabilities(self, images: ArrayLike) -> NDArray[np.float32]:
         """Softmax outputs (n, 3) for uint8 images (n, rows, width), or (3,) for one."""

@@ -27,6 +27,9 @@ from selfnav import atomic
 from selfnav.data.training_sets import TrainingSet
 from selfnav.model.spec import ModelSpec
 
+#: Largest SGD step size accepted; far beyond any that trains this network.
+MAX_LEARNING_RATE = 10.0
+
 
 @dataclass(frozen=True)
 class TrainConfig:
@@ -56,8 +59,11 @@ class TrainConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if not (self.learning_rate > 0 and math.isfinite(self.learning_rate)):
-            raise ValueError(f"learning_rate must be > 0, got {self.learning_rate}")
+        if not (0 < self.learning_rate <= MAX_LEARNING_RATE):
+            raise ValueError(
+                f"learning_rate must be in (0, {MAX_LEARNING_RATE:g}] (SGD diverges beyond), "
+                f"got {self.learning_rate}"
+            )
         if self.epochs <= 0 or self.batch_size <= 0 or self.threads <= 0:
             raise ValueError("epochs, batch_size and threads must be > 0")
         if not 0 <= self.momentum < 1:
@@ -171,11 +177,17 @@ def train(
                 opt.step()
                 iteration += 1
                 acc = float((out.argmax(1) == yb).float().mean())
+                train_loss = float(loss.detach())
+                if not math.isfinite(train_loss):
+                    raise ValueError(
+                        f"training diverged: the loss is {train_loss} at iteration {iteration}; "
+                        f"lower the learning rate ({config.learning_rate:g})"
+                    )
                 curves.append(
                     {
                         "iteration": iteration,
                         "epoch": epoch,
-                        "train_loss": float(loss.detach()),
+                        "train_loss": train_loss,
                         "train_accuracy": acc,
                         "val_loss": None,
                         "val_accuracy": None,

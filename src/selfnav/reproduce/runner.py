@@ -12,8 +12,13 @@ the keys of the steps it reads, so:
   finished step or a temporary directory that the next run discards (collection
   temporaries are resumed instead: a collection job resumes its own shards).
 
-Every decision is logged, one line each, to ``steps.log`` beside the cache:
-``<UTC time> ran|reused <kind> <key> <seconds> <name>``.
+A finished step's ``step.json`` lists every file it wrote (size and SHA-256); a
+step whose files no longer verify (damaged, truncated, edited, deleted) is not
+reused but removed and recomputed, with a ``repaired`` line saying why.
+
+Every decision is logged, one whole line each (:func:`selfnav.atomic.append_line`),
+to ``steps.log`` beside the cache:
+``<UTC time> ran|reused|repaired <kind> <key> <seconds> <name> [(why)]``.
 """
 
 from __future__ import annotations
@@ -97,7 +102,56 @@ class StepCache:
 
     def info(self, step: Step) -> dict[str, Any]:
         """The finished step's ``step.json``."""
-        return json.loads((self.path(step) / STEP_FILE).read_text())
+        path = self.path(step) / STEP_FILE
+        try:
+            info = json.loads(path.read_bytes().decode("utf-8"))
+        except (OSError, ValueError, RecursionError) as exc:
+            raise ValueError(f"{path}: unreadable ({str(exc)[:80]})") from None
+        if not isinstance(info, dict):
+            raise ValueError(f"{path}: not a step record")
+        return info
+
+    def problem(self, step: Step) -> str | None:
+        """Why the finished step's files cannot be trusted (``None``: they verify).
+
+        ``step.json`` lists every file the step wrote with its size and SHA-256; a
+        file missing, changed or added since makes the step one to recompute.
+        """
+        try:
+            info = self.info(step)
+        except ValueError as exc:
+            return str(exc)
+        if info.get("key") != step.key or not isinstance(info.get("summary"), dict):
+            return f"{self.path(step) / STEP_FILE}: not this step's record"
+        files = info.get("files")
+        if files is None:
+            return None  # written before steps listed their files
+        if not isinstance(files, dict):
+            return f"{self.path(step) / STEP_FILE}: bad file list"
+        found = step_files(self.path(step))
+        if set(found) != set(files):
+            missing = sorted(set(files) - set(found))
+            extra = sorted(set(found) - set(files))
+            return f"{self.path(step)}: " + (
+                f"missing {missing[0]}" if missing else f"unexpected file {extra[0]}"
+            )
+        for name, (size, sha) in found.items():
+            if files[name] != [size, sha]:
+                return f"{self.path(step) / name}: changed since the step finished"
+        return None
+
+
+def step_files(directory: Path) -> dict[str, list]:
+    """Every file under a step's directory but ``step.json``: ``[size, sha256]`` each."""
+    out: dict[str, list] = {}
+    for path in sorted(directory.rglob("*")):
+        if path.is_file() and path.name != STEP_FILE:
+            data = path.read_bytes()
+            out[path.relative_to(directory).as_posix()] = [
+                len(data),
+                hashlib.sha256(data).hexdigest(),
+            ]
+    return out
 
 
 def execute(
@@ -126,6 +180,7 @@ def execute(
         "summary": summary,
         "seconds": round(seconds, 3),
         "finished": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "files": step_files(tmp),
     }
     atomic.write_text(tmp / STEP_FILE, json.dumps(info, indent=1, sort_keys=True) + "\n")
     atomic.publish_directory(tmp, final)
@@ -138,6 +193,7 @@ class RunStats:
 
     ran: list[Step] = field(default_factory=list)
     reused: list[Step] = field(default_factory=list)
+    repaired: list[Step] = field(default_factory=list)
     seconds: float = 0.0
     step_seconds: dict[str, float] = field(default_factory=dict)
 
@@ -196,12 +252,12 @@ class Runner:
         self.log = Path(log) if log else self.cache.root.parent / LOG_FILE
         self.echo = echo
 
-    def _record(self, what: str, step: Step, seconds: float = 0.0) -> None:
+    def _record(self, what: str, step: Step, seconds: float = 0.0, note: str = "") -> None:
         stamp = datetime.now(timezone.utc).isoformat(timespec="seconds")
         line = f"{stamp} {what} {step.kind} {step.key} {seconds:.2f} {step.name}"
-        self.log.parent.mkdir(parents=True, exist_ok=True)
-        with self.log.open("a") as f:
-            f.write(line + "\n")
+        if note:
+            line += f" ({note})"
+        atomic.append_line(self.log, line)
         if self.echo is not None:
             self.echo(line)
 
@@ -240,10 +296,15 @@ class Runner:
             todo = []
             for s in order:
                 if self.cache.is_done(s):
-                    stats.reused.append(s)
-                    self._record("reused", s)
-                else:
-                    todo.append(s)
+                    problem = self.cache.problem(s)
+                    if problem is None:
+                        stats.reused.append(s)
+                        self._record("reused", s)
+                        continue
+                    self._record("repaired", s, note=f"failed verification, recomputing: {problem}")
+                    stats.repaired.append(s)
+                    shutil.rmtree(self.cache.path(s))
+                todo.append(s)
             # Inline steps (collection) spread their own work: run them first, alone.
             for s in [s for s in todo if s.inline]:
                 info = execute(*self._job(s))

@@ -215,7 +215,8 @@ def import_bag(
 
     Bags without ``/pose`` give records at position (0, 0) with the heading's yaw.
     """
-    from selfnav.data.records import decision_table, write_shard
+    from selfnav.data.dataset import append_shard
+    from selfnav.data.records import decision_table
     from selfnav.frames import bearing_to_yaw
 
     driven = read_driven(bag, lidar, robot, **topics)
@@ -243,4 +244,4 @@ def import_bag(
         episodes=np.zeros(n, dtype=np.int64),
         steps=np.arange(n),
     )
-    return write_shard(out, table, f"bag-{Path(bag).name}".replace(".", "-"))
+    return append_shard(out, table, f"bag-{Path(bag).name}".replace(".", "-"))

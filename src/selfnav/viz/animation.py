@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from selfnav import atomic
 from selfnav.data.images import scan_to_image
 from selfnav.decision import Decision
 from selfnav.evaluation.rollout import Trajectory
@@ -116,11 +117,10 @@ def animate_run(
     writer = (
         animation.PillowWriter(fps=fps) if out.suffix == ".gif" else animation.FFMpegWriter(fps=fps)
     )
-    out.parent.mkdir(parents=True, exist_ok=True)
     draw(int(frames[0]))
     fig.canvas.draw()
     fig.set_layout_engine("none")  # lay out once; the frames only move artists
-    with writer.saving(fig, str(out), dpi=fig.dpi):
+    with atomic.atomic_path(out) as tmp, writer.saving(fig, str(tmp), dpi=fig.dpi):
         for i in frames:
             draw(int(i))
             writer.grab_frame()

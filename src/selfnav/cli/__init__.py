@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from typing import NoReturn
 
 from selfnav._version import __version__
 from selfnav.cli import (
@@ -47,9 +48,17 @@ COMMANDS = (
 )
 
 
+class _Parser(argparse.ArgumentParser):
+    """A parser whose usage errors are one line (exit 2), like every other error here;
+    ``--help`` still prints the full usage. Sub-command parsers inherit the class."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The top-level parser with every sub-command."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="selfnav",
         description="A robot that trains its own lidar navigation controller, in simulation.",
     )

@@ -69,7 +69,7 @@ class Trajectory:
         """Read a run written by :meth:`save`; errors name the file and the problem."""
         path = Path(path)
         try:
-            with np.load(path, allow_pickle=False) as data:
+            with path.open("rb") as handle, np.load(handle, allow_pickle=False) as data:
                 found = str(data["format"]) if "format" in data else None
                 if found != RUN_FORMAT:
                     raise ValueError(f"{path}: not a {RUN_FORMAT} run (format {found!r})")

@@ -95,8 +95,9 @@ _SCALAR_COLUMNS = [name for name in COLUMNS if name != "ranges"]
 _CATEGORIES = {"sector": SECTORS, "decision": DECISIONS, "label": LABELS, "source": SOURCES}
 
 
-def _encode(table: pa.Table, compression: str) -> bytes:
-    """Parquet bytes of a validated table, with a CRC-32 checksum on every page."""
+def _encode(table: pa.Table, compression: str) -> memoryview:
+    """Parquet bytes of a validated table, with a CRC-32 checksum on every page (a view
+    of pyarrow's buffer: hashed and written without a copy)."""
     sink = pa.BufferOutputStream()
     pq.write_table(
         table,
@@ -109,7 +110,7 @@ def _encode(table: pa.Table, compression: str) -> bytes:
         write_statistics=_SCALAR_COLUMNS,
         write_page_checksum=True,
     )
-    return sink.getvalue().to_pybytes()
+    return memoryview(sink.getvalue())
 
 
 def _same_columns(schema: pa.Schema) -> bool:
@@ -264,7 +265,7 @@ def encode_shard(
     name: str,
     stats: Mapping[str, Any] | None = None,
     compression: str = "zstd",
-) -> bytes:
+) -> memoryview:
     """The bytes of shard ``name`` (validated as :func:`write_shard` does), not yet written.
 
     Writers that list their shards in a manifest hash these bytes before writing them,

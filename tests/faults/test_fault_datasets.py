@@ -5,13 +5,14 @@ it let through."""
 from __future__ import annotations
 
 import json
+import re
 import shutil
 
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
-from faults_helpers import damage, drop_last_listed
 from conftest import JOB, snapshot
+from faults_helpers import damage, drop_last_listed
 
 from selfnav.collection import CollectConfig, collect
 from selfnav.data import dataset, records
@@ -143,7 +144,7 @@ def test_page_checksums_catch_what_parquet_would_decode(job):
     column = meta.row_group(0).column(0)  # the ranges
     start = column.data_page_offset + column.total_compressed_size // 2
     damage(path, offset=start, length=16)
-    with pytest.raises(records.RecordError, match="part-000000.parquet"):
+    with pytest.raises(records.RecordError, match=re.escape("part-000000.parquet")):
         records.read_shard(path)
 
 
@@ -204,7 +205,7 @@ def test_resume_recollects_a_listed_shard_that_was_deleted(tmp_path):
 
 def test_training_sets_read_by_the_same_rules(job):
     (job / "part-000000.parquet").unlink()
-    with pytest.raises(dataset.DatasetError, match="part-000000.parquet: missing"):
+    with pytest.raises(dataset.DatasetError, match=re.escape("part-000000.parquet: missing")):
         build_training_set(job, per_decision=30)
 
 

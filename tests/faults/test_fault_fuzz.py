@@ -6,6 +6,8 @@ Whatever bytes they meet, they return a valid result or raise the project's own 
 
 from __future__ import annotations
 
+import contextlib
+import re
 import shutil
 import tempfile
 from pathlib import Path
@@ -58,10 +60,8 @@ def test_the_world_loader_raises_only_world_errors(content):
 @FUZZ
 @given(content=st.binary(max_size=200))
 def test_the_world_loader_takes_any_bytes(content):
-    try:
+    with contextlib.suppress(WorldError):
         World.from_json(content.decode("utf-8", errors="replace"), "fuzz")
-    except WorldError:
-        pass
 
 
 @pytest.fixture(scope="module")
@@ -88,7 +88,7 @@ def test_the_shard_reader_refuses_every_corruption(small_dataset):
             before = snapshot(directory)
             if content == shard:
                 return
-            with pytest.raises(records.RecordError, match="part-000001.parquet"):
+            with pytest.raises(records.RecordError, match=re.escape("part-000001.parquet")):
                 dataset.open_dataset(directory).read()
             # Below the manifest, the shard's own checks raise nothing but RecordError.
             try:

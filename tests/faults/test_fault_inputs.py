@@ -11,8 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from selfnav import Box, Pose, StartZone, World
-from selfnav import load_controller
+from selfnav import Box, Pose, StartZone, World, load_controller
 from selfnav.data.images import scan_to_image
 from selfnav.model import ModelError, ModelSpec
 from selfnav.sim.shapes import WorldError
@@ -181,13 +180,13 @@ def test_a_full_disk_while_saving_weights_is_an_os_error_naming_the_file(tmp_pat
     monkeypatch.setattr(safetensors.numpy, "save_file", full)
     spec = ModelSpec()
     tensors = {k: np.zeros(s, np.float32) for k, s in spec.tensor_shapes().items()}
-    with pytest.raises(OSError, match="weights.safetensors.*No space left"):
+    with pytest.raises(OSError, match=r"weights\.safetensors.*No space left"):
         save_model(tmp_path / "m", spec, tensors)
 
 
 @pytest.mark.parametrize("bad", ["nan", "negative"])
 def test_onnx_models_with_impossible_outputs_are_refused_at_load(tmp_path, bad):
-    onnx = pytest.importorskip("onnx")
+    pytest.importorskip("onnx")
     pytest.importorskip("onnxruntime")
     from onnx import TensorProto, helper
 
@@ -326,6 +325,8 @@ def test_reproduce_recomputes_a_step_whose_files_fail_verification(tmp_path):
     assert [s.name for s in stats.repaired] == ["seed 1"] and len(stats.reused) == 2
     assert json.loads(damaged.read_text()) == {"n": 1, "value": 2}
     log = (tmp_path / "steps.log").read_text().splitlines()
-    assert any(" repaired evaluate " in l and "changed since the step finished" in l for l in log)
+    assert any(
+        " repaired evaluate " in line and "changed since the step finished" in line for line in log
+    )
     (runner.cache.path(steps[2]) / "step.json").write_text("[")
     assert [s.name for s in runner.run(steps).repaired] == ["seed 2"]

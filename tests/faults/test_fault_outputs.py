@@ -155,10 +155,12 @@ def test_collect_refuses_a_job_the_disk_cannot_hold(tmp_path, refused):
 
 
 def test_collect_refuses_chunks_that_cannot_fit_in_memory(tmp_path, refused):
+    good = 10_000_000  # fits the disk (about 12 GB), not in memory as one chunk
     line = refused(
-        "collect", "--good", 10**12, "--chunk-good", 10**12, "--out", tmp_path / "big", "--quiet"
+        "collect", "--good", good, "--chunk-good", good, "--out", tmp_path / "big", "--quiet"
     )
-    assert "needs about" in line
+    assert f"--chunk-good {good:,} on 1 worker(s) needs about" in line and "of memory" in line
+    assert not (tmp_path / "big").exists()
 
 
 def test_workers_are_capped_at_a_multiple_of_the_cpus(tmp_path, cli):

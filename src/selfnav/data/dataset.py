@@ -98,7 +98,7 @@ class ShardEntry:
         return cls(name, data["records"], data["good"], data["bytes"], sha)
 
 
-def digest(content: bytes) -> str:
+def digest(content: bytes | memoryview) -> str:
     """SHA-256 of ``content``, hex (the manifest's content hash)."""
     return hashlib.sha256(content).hexdigest()
 

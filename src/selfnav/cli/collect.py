@@ -6,7 +6,16 @@ import argparse
 import json
 from pathlib import Path
 
-from selfnav.cli.args import config_argument, config_from, finite, non_negative_int, positive_int
+from selfnav.cli.args import (
+    capped_workers,
+    check_output_dir,
+    config_argument,
+    config_from,
+    finite,
+    non_negative_int,
+    output_path,
+    positive_int,
+)
 from selfnav.collection.config import BACKENDS, CollectConfig
 
 
@@ -25,7 +34,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--world", type=Path, metavar="W.json", help="world (default: seed-0 arena)")
     config_argument(p, CollectConfig, "seed", type=int)
     p.add_argument("--workers", type=positive_int, default=1, metavar="K", help="processes (1)")
-    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="records directory")
+    p.add_argument(
+        "--out", type=output_path, required=True, metavar="DIR", help="records directory"
+    )
     p.add_argument("--resume", action="store_true", help="finish the job already in --out")
     p.add_argument("--backend", choices=BACKENDS, default="local", help="local or ray")
     p.add_argument("--address", help="Ray cluster address (default: start a local Ray)")
@@ -44,13 +55,14 @@ def run(args: argparse.Namespace) -> int:
     from selfnav.collection import collect
     from selfnav.sim.world import World
 
+    check_output_dir(args.out)
     config = config_from(args, CollectConfig)
     world = World.load(args.world) if args.world else World.generate(seed=0)
     summary = collect(
         world,
         config,
         args.out,
-        workers=args.workers,
+        workers=capped_workers("collect", args.workers),
         resume=args.resume,
         backend=args.backend,
         progress=not args.quiet,

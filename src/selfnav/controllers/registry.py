@@ -87,12 +87,17 @@ def load_controller(name_or_path: str | Path, **options: Any) -> Controller:
         from selfnav.controllers.shield import ShieldedController
 
         return ShieldedController(load_controller(name_or_path, **options))
+    from selfnav.controllers.rl import is_rl_dir
+    from selfnav.model.store import is_model_dir
+
     key = str(name_or_path)
     factory = CONTROLLERS.get(key.strip().lower()) if isinstance(name_or_path, str) else None
+    if factory is not None and is_model_dir(key):
+        raise ValueError(
+            f"{key!r} is both a built-in controller and a model here; write ./{key} for the "
+            "model, or run from another folder for the built-in"
+        )
     if factory is None:
-        from selfnav.controllers.rl import is_rl_dir
-        from selfnav.model.store import is_model_dir
-
         if is_rl_dir(key):
             from selfnav.controllers.rl import RLController
 

@@ -93,13 +93,21 @@ def main() -> None:
         forward = [
             t / n * 1e6 for t in timeit.repeat(lambda: net.logits(image), number=n, repeat=7)
         ]
+        batch_of_one = image[None]  # the numpy matrix-product path, as before the fused kernel
+        numpy_path = [
+            t / n * 1e6 for t in timeit.repeat(lambda: net.logits(batch_of_one), number=n, repeat=7)
+        ]
         decide = [
             t / n * 1e6
             for t in timeit.repeat(lambda: controller.decide(scan, bearing), number=n, repeat=7)
         ]
         print(
-            f"numpy batch-1 forward pass: median {statistics.median(forward):.1f} us "
-            f"[target <= 50 us]"
+            f"batch-1 forward pass (compiled, NumpyCNN.logits of one image): "
+            f"median {statistics.median(forward):.1f} us [target <= 20 us]"
+        )
+        print(
+            f"  baseline, the numpy path on a batch of one: "
+            f"median {statistics.median(numpy_path):.1f} us"
         )
         print(
             f"numpy decide() from 667 ranges (image + checks + forward): "

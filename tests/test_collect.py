@@ -16,7 +16,7 @@ import pytest
 
 from selfnav import Box, Decision, Pose, Simulator, StartZone, World
 from selfnav.collection import CollectConfig, collect
-from selfnav.collection.chunks import collect_chunk
+from selfnav.collection.chunks import CollectionError, collect_chunk
 from selfnav.collection.config import chunk_rng
 from selfnav.collection.unsupervised import PaperRules, UnsupervisedWalker
 from selfnav.data import records
@@ -475,7 +475,7 @@ def test_write_failure_is_clear_and_keeps_earlier_shards(tmp_path, default_world
         ({"good": -5}, "good must be"),
         ({"mode": "greedy"}, "unknown mode 'greedy'"),
         ({"chunk_good": 0}, "chunk_good"),
-        ({"seed": -1}, "seed must be >= 0"),
+        ({"seed": -1}, "seed must be in 0.."),
         ({"horizon": -1}, "horizon"),
         ({"depth": 0}, "depth"),
     ],
@@ -494,7 +494,7 @@ def test_unknown_backend_and_bad_workers(tmp_path, default_world):
 
 def test_a_world_with_no_room_gives_up_clearly(tmp_path):
     config = CollectConfig(good=10, chunk_good=10, max_decisions_per_good=5)
-    with pytest.raises(RuntimeError, match="no room"):
+    with pytest.raises(CollectionError, match="no room"):
         collect(pocket(), config, tmp_path / "job")
 
 

@@ -3,7 +3,8 @@
 Batch norm is folded into the convolutions, and the input mean (MATLAB's
 'zerocenter') into a per-pixel bias of the first layer, once at load time; the
 forward pass is then three small matrix products on channels-last feature maps,
-a few maxima and one more product. It gives the same outputs as the PyTorch
+a few maxima and one more product; a single image goes through the same arithmetic in
+one compiled call (:mod:`selfnav.model.fused`). It gives the same outputs as the PyTorch
 network in evaluation mode, to float32 rounding.
 """
 
@@ -12,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from selfnav.model.fused import FusedForward
 from selfnav.model.spec import BN_EPS, CHANNELS, ModelError, ModelSpec
 
 
@@ -64,14 +66,23 @@ class NumpyCNN:
         fc = tensors["fc.weight"].astype(np.float32).reshape(-1, c3, self._w1_ // 2)
         self._fc = fc.transpose(2, 1, 0).reshape(-1, fc.shape[0]).copy()
         self._fcb = tensors["fc.bias"].astype(np.float32)
+        self._one = FusedForward(
+            rows,
+            width,
+            (self._w1_, self._w1_ // 2),
+            (self._k1, self._b1, self._k2, self._b2, self._k3, self._b3, self._fc, self._fcb),
+            self._take1,
+        )
 
     def logits(self, images: ArrayLike) -> NDArray[np.float32]:
         """Raw outputs (n, 3) for uint8 images (n, rows, width), or (3,) for one image."""
         x = np.asarray(images)
+        rows, width = self.spec.rows, self.spec.width
+        if x.shape == (rows, width):
+            return self._one(x)
         single = x.ndim == 2
         if single:
             x = x[None]
-        rows, width = self.spec.rows, self.spec.width
         if x.ndim != 3 or x.shape[1:] != (rows, width):
             raise ModelError(
                 f"this is a {self.spec.image_type} model: it needs images of shape "

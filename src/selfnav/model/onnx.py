@@ -184,9 +184,10 @@ class OnnxNet:
         self._probe(path)
 
     def _probe(self, path: Path) -> None:
-        """Run the network on a few fixed images and refuse it unless every output is a
-        probability distribution (finite, >= 0, summing to 1): a crafted or broken file
-        must not drive a robot."""
+        """Run the network on a few fixed images and refuse it unless every output is
+        what its head promises - a probability distribution (finite, >= 0, summing to 1),
+        or for a multi-label head safety probabilities in [0, 1] and finite progress: a
+        crafted or broken file must not drive a robot."""
         rng = np.random.default_rng(0)
         shape = (4, self.spec.rows, self.spec.width)
         probe = rng.integers(0, 256, size=shape, dtype=np.uint8)
@@ -196,15 +197,30 @@ class OnnxNet:
             out = np.asarray(self.session.run(None, {self._input: probe})[0], dtype=np.float64)
         except Exception as exc:  # onnxruntime raises its own exception types
             raise ModelError(f"{path}: fails on a probe input ({str(exc)[:100]})") from None
-        if (
-            out.shape != (len(probe), len(CLASSES))
-            or not np.all(np.isfinite(out))
-            or np.any(out < 0)
-            or not np.allclose(out.sum(axis=1), 1.0, atol=1e-3)
-        ):
+        k = len(CLASSES)
+        if self.spec.heads == "multilabel":
+            safety = out[:, :k] if out.ndim == 2 else out
+            valid = (
+                out.shape == (len(probe), 2 * k)
+                and bool(np.all(np.isfinite(out)))
+                and bool(np.all((safety >= 0) & (safety <= 1)))
+            )
+        else:
+            valid = (
+                out.shape == (len(probe), k)
+                and bool(np.all(np.isfinite(out)))
+                and not np.any(out < 0)
+                and bool(np.allclose(out.sum(axis=1), 1.0, atol=1e-3))
+            )
+        if not valid:
+            wanted = (
+                "safety probabilities and finite progress"
+                if self.spec.heads == "multilabel"
+                else "decision probabilities"
+            )
             raise ModelError(
-                f"{path}: outputs on a probe input are not decision probabilities "
-                "(NaN, negative, or not summing to 1)"
+                f"{path}: outputs on a probe input are not {wanted} "
+                "(NaN, out of range, or not summing to 1)"
             )
 
     def outputs(self, images: ArrayLike) -> NDArray[np.float32]:

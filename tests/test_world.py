@@ -100,7 +100,7 @@ def test_world_id_identifies_content(default_world):
 @pytest.mark.parametrize(
     ("data", "field"),
     [
-        (edited(("format",), "selfnav-world/2"), "format"),
+        (edited(("format",), "selfnav-world/9"), "format"),
         (edited(("format",), delete=True), "format"),
         (edited(("width",), delete=True), "width"),
         (edited(("length",), delete=True), "length"),

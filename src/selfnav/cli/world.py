@@ -1,40 +1,104 @@
-"""``selfnav world``: generate the paper's arena, or check a world file; draw Figure A1."""
+"""``selfnav world``: generate a layout, build a world from a building's map, or check a
+world file; draw it (Figure A1 for the paper's arena)."""
 
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 from selfnav.sim.world import World
 
 
+def zone(text: str) -> tuple[float, float, float | None]:
+    """``X,Y`` or ``X,Y,R`` in metres (R: radius; None takes the default)."""
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        values = []
+    if len(values) not in (2, 3) or not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"expected X,Y or X,Y,R in metres, got {text!r}")
+    if len(values) == 3 and values[2] <= 0:
+        raise argparse.ArgumentTypeError(f"radius R must be > 0, got {text!r}")
+    return values[0], values[1], values[2] if len(values) == 3 else None
+
+
 def register(sub: argparse._SubParsersAction) -> None:
+    from selfnav.sim import layouts, maps
+
     p = sub.add_parser(
         "world",
-        help="generate a seeded arena or validate a world file",
-        description="Generate the paper's 20 x 100 m arena from a seed (--seed, --out), or "
-        "validate an existing selfnav-world/1 file (--check). Either can draw it (--png).",
+        help="generate a layout, read a building's map, or validate a world file",
+        description="Generate a seeded world (--kind, --seed, --out; the paper's 20 x 100 m "
+        "arena by default), build one from a ROS map_server map (--from-map map.yaml --out), "
+        "or validate an existing world file (--check). Any of them can draw it (--png). "
+        "Map coordinates (--start, --goal, the YAML's start_zones and goal keys) are in the "
+        "map's frame, as rviz shows them.",
     )
     mode = p.add_mutually_exclusive_group(required=True)
-    mode.add_argument("--out", type=Path, help="where to write the generated world JSON")
+    mode.add_argument("--out", type=Path, help="where to write the world JSON")
     mode.add_argument("--check", type=Path, metavar="W.json", help="validate this world file")
     p.add_argument("--seed", type=int, default=0, help="generator seed (default 0)")
-    p.add_argument("--rotated", action="store_true", help="give boxes random yaws")
-    p.add_argument("--png", type=Path, help="also draw the arena (the paper's Figure A1)")
+    p.add_argument(
+        "--kind",
+        choices=layouts.KINDS,
+        default="arena",
+        help="layout to generate (default: arena, the paper's)",
+    )
+    p.add_argument("--rotated", action="store_true", help="arena: give boxes random yaws")
+    p.add_argument("--from-map", type=Path, metavar="MAP.yaml", help="a map_server YAML file")
+    p.add_argument(
+        "--start",
+        type=zone,
+        action="append",
+        metavar="X,Y[,R]",
+        help=f"map: a start zone (repeatable; R default {maps.DEFAULT_START_RADIUS_M:g} m)",
+    )
+    p.add_argument(
+        "--goal",
+        type=zone,
+        metavar="X,Y[,R]",
+        help=f"map: the goal point and tolerance (R default {maps.DEFAULT_GOAL_RADIUS_M:g} m)",
+    )
+    p.add_argument(
+        "--unknown",
+        choices=maps.UNKNOWN,
+        default="occupied",
+        help="map: what cells neither free nor occupied are (default: occupied)",
+    )
+    p.add_argument("--png", type=Path, help="also draw the world (the paper's Figure A1)")
     p.add_argument("--tiles", action="store_true", help="draw the 0.5 m floor tiles")
     p.set_defaults(func=run)
 
 
+def _with_radius(raw: tuple[float, float, float | None], default: float):
+    return raw[0], raw[1], default if raw[2] is None else raw[2]
+
+
 def run(args: argparse.Namespace) -> int:
+    from selfnav.sim import layouts, maps
+
+    if args.check and args.from_map:
+        raise ValueError("--check cannot be combined with --from-map")
+    if (args.start or args.goal) and not args.from_map:
+        raise ValueError("--start and --goal apply to --from-map")
     if args.check:
         world = World.load(args.check)
         print(
-            f"{args.check}: valid selfnav-world/1, {world.width:g} x {world.length:g} m, "
+            f"{args.check}: valid {world.format}, {world.width:g} x {world.length:g} m, "
             f"{len(world.boxes)} boxes, {len(world.start_zones)} start zones, "
             f"id {world.world_id}"
         )
     else:
-        world = World.generate(seed=args.seed, rotated=args.rotated)
+        if args.from_map:
+            starts = tuple(_with_radius(s, maps.DEFAULT_START_RADIUS_M) for s in args.start or ())
+            goal = _with_radius(args.goal, maps.DEFAULT_GOAL_RADIUS_M) if args.goal else None
+            world = World.from_map(args.from_map, starts, goal, unknown=args.unknown)
+        else:
+            options = {"rotated": True} if args.rotated else {}
+            if args.rotated and args.kind != "arena":
+                raise ValueError("--rotated applies to --kind arena")
+            world = layouts.generate(args.kind, args.seed, **options)
         args.out.parent.mkdir(parents=True, exist_ok=True)
         world.save(args.out)
         print(f"wrote {args.out}: {len(world.boxes)} boxes, id {world.world_id}")

@@ -94,48 +94,79 @@ def _cast_run(lo, hi, ax, ay, ex, ey, cos_b, sin_b, angle_min, inc, out):  # pra
 
 
 @njit(cache=True)
-def cast_scan(
-    x, y, yaw, cos_b, sin_b, angle_min, inc, max_range, min_range, polygons, centres, radii, out
+def _occluded(lo, hi, angle_min, inc, nearest, out):  # pragma: no cover - compiled
+    """Whether every beam with angle in [lo, hi] already hit something nearer than ``nearest``."""
+    n = out.shape[0]
+    i0 = max(0, int(math.floor((lo - angle_min) / inc)))
+    i1 = min(n - 1, int(math.ceil((hi - angle_min) / inc)))
+    for i in range(i0, i1 + 1):  # noqa: SIM110 (numba compiles no generator in all())
+        if out[i] >= nearest:
+            return False
+    return True
+
+
+@njit(cache=True)
+def _cast_polygon(
+    k,
+    x,
+    y,
+    cyaw,
+    syaw,
+    cos_b,
+    sin_b,
+    angle_min,
+    inc,
+    max_range,
+    polygons,
+    centres,
+    radii,
+    out,
+    cull,
 ):  # pragma: no cover - compiled
-    """Fill ``out`` with exact ranges from pose (x, y, yaw), REP 117 encoded."""
-    for i in range(out.shape[0]):
-        out[i] = math.inf
-    cyaw, syaw = math.cos(yaw), math.sin(yaw)
-    for k in range(polygons.shape[0]):
-        if math.hypot(centres[k, 0] - x, centres[k, 1] - y) - radii[k] > max_range:
+    """Lower ``out`` where a beam from (x, y) meets polygon ``k`` (robot frame via cyaw, syaw).
+
+    With ``cull``, an edge whose every beam already hit something nearer than the
+    edge's nearest point is skipped (it cannot lower any range).
+    """
+    if math.hypot(centres[k, 0] - x, centres[k, 1] - y) - radii[k] > max_range:
+        return
+    for e in range(4):
+        wx, wy = polygons[k, e, 0] - x, polygons[k, e, 1] - y
+        ax, ay = cyaw * wx + syaw * wy, -syaw * wx + cyaw * wy
+        wx, wy = polygons[k, (e + 1) % 4, 0] - x, polygons[k, (e + 1) % 4, 1] - y
+        bx, by = cyaw * wx + syaw * wy, -syaw * wx + cyaw * wy
+        ex, ey = bx - ax, by - ay
+        if ex * ay - ey * ax <= 0.0:  # back face, or seen edge-on
             continue
-        for e in range(4):
-            wx, wy = polygons[k, e, 0] - x, polygons[k, e, 1] - y
-            ax, ay = cyaw * wx + syaw * wy, -syaw * wx + cyaw * wy
-            wx, wy = polygons[k, (e + 1) % 4, 0] - x, polygons[k, (e + 1) % 4, 1] - y
-            bx, by = cyaw * wx + syaw * wy, -syaw * wx + cyaw * wy
-            ex, ey = bx - ax, by - ay
-            if ex * ay - ey * ax <= 0.0:  # back face, or seen edge-on
-                continue
-            if point_segment_distance(0.0, 0.0, ax, ay, bx, by) > max_range:
-                continue
-            lo = math.atan2(ay, ax)
-            span = math.atan2(by, bx) - lo
-            span = math.pi - (math.pi - span) % _TWO_PI
-            if span < 0.0:
-                lo, span = lo + span, -span
-                lo = math.pi - (math.pi - lo) % _TWO_PI
-            # [lo, lo + span] may pass +pi; its part beyond wraps to the negative side.
-            _cast_run(lo, lo + span, ax, ay, ex, ey, cos_b, sin_b, angle_min, inc, out)
-            if lo + span > math.pi:
-                _cast_run(
-                    lo - _TWO_PI,
-                    lo + span - _TWO_PI,
-                    ax,
-                    ay,
-                    ex,
-                    ey,
-                    cos_b,
-                    sin_b,
-                    angle_min,
-                    inc,
-                    out,
-                )
+        nearest = point_segment_distance(0.0, 0.0, ax, ay, bx, by)
+        if nearest > max_range:
+            continue
+        lo = math.atan2(ay, ax)
+        span = math.atan2(by, bx) - lo
+        span = math.pi - (math.pi - span) % _TWO_PI
+        if span < 0.0:
+            lo, span = lo + span, -span
+            lo = math.pi - (math.pi - lo) % _TWO_PI
+        if (
+            cull
+            and _occluded(lo, lo + span, angle_min, inc, nearest - 1e-9, out)
+            and (
+                lo + span <= math.pi
+                or _occluded(lo - _TWO_PI, lo + span - _TWO_PI, angle_min, inc, nearest - 1e-9, out)
+            )
+        ):
+            continue
+        # [lo, lo + span] may pass +pi; its part beyond wraps to the negative side.
+        _cast_run(lo, lo + span, ax, ay, ex, ey, cos_b, sin_b, angle_min, inc, out)
+        if lo + span > math.pi:
+            _cast_run(
+                lo - _TWO_PI, lo + span - _TWO_PI, ax, ay, ex, ey, cos_b, sin_b, angle_min, inc, out
+            )
+
+
+@njit(cache=True)
+def _encode(out, max_range, min_range):  # pragma: no cover - compiled
+    """REP 117: beyond range ``+inf``, closer than the minimum ``-inf``."""
     for i in range(out.shape[0]):
         if out[i] > max_range:
             out[i] = math.inf
@@ -144,12 +175,161 @@ def cast_scan(
 
 
 @njit(cache=True)
-def cast_scans(
-    poses, cos_b, sin_b, angle_min, inc, max_range, min_range, polygons, centres, radii, out
+def cast_scan(
+    x, y, yaw, cos_b, sin_b, angle_min, inc, max_range, min_range, polygons, centres, radii, out
 ):  # pragma: no cover - compiled
-    """:func:`cast_scan` for every row of poses (n, 3) into out (n, beams)."""
+    """Fill ``out`` with exact ranges from pose (x, y, yaw), REP 117 encoded.
+
+    Tests every polygon (each culled by its bounding circle): the reference for
+    :func:`cast_scan_grid`, which gives the same ranges bit for bit.
+    """
+    for i in range(out.shape[0]):
+        out[i] = math.inf
+    cyaw, syaw = math.cos(yaw), math.sin(yaw)
+    for k in range(polygons.shape[0]):
+        _cast_polygon(
+            k,
+            x,
+            y,
+            cyaw,
+            syaw,
+            cos_b,
+            sin_b,
+            angle_min,
+            inc,
+            max_range,
+            polygons,
+            centres,
+            radii,
+            out,
+            False,
+        )
+    _encode(out, max_range, min_range)
+
+
+@njit(cache=True)
+def cast_scan_grid(
+    x,
+    y,
+    yaw,
+    cos_b,
+    sin_b,
+    angle_min,
+    inc,
+    max_range,
+    min_range,
+    polygons,
+    centres,
+    radii,
+    meta,
+    start,
+    items,
+    spans,
+    out,
+):  # pragma: no cover - compiled
+    """:func:`cast_scan` for many obstacles: the same ranges, bit for bit, much sooner.
+
+    Three exact culls, so that a scan's cost follows what the robot can see rather
+    than the size of the building:
+
+    * only polygons listed in the grid cells within ``max_range`` are candidates
+      (any polygon a beam meets within range has a point within range, so its
+      bounding box, and so one of its cells, lies in the query square);
+    * candidates are cast nearest first (by the near side of the bounding circle);
+    * a polygon whose bounding circle's cone holds no beam of the field of view,
+      or only beams that already hit something nearer than the circle, cannot
+      lower any range and is skipped.
+    """
+    for i in range(out.shape[0]):
+        out[i] = math.inf
+    cyaw, syaw = math.cos(yaw), math.sin(yaw)
+    x0, y0, cell, cols, rows = meta[0], meta[1], meta[2], int(meta[3]), int(meta[4])
+    qi0 = max(0, int(math.floor((x - max_range - x0) / cell)))
+    qj0 = max(0, int(math.floor((y - max_range - y0) / cell)))
+    qi1 = min(cols - 1, int(math.floor((x + max_range - x0) / cell)))
+    qj1 = min(rows - 1, int(math.floor((y + max_range - y0) / cell)))
+    n_cells = max(0, qi1 - qi0 + 1) * max(0, qj1 - qj0 + 1)
+    bound = 0
+    for j in range(qj0, qj1 + 1):
+        bound += start[j * cols + qi1 + 1] - start[j * cols + qi0] if n_cells else 0
+    cand = np.empty(bound, dtype=np.int64)
+    near = np.empty(bound)
+    m = 0
+    for j in range(qj0, qj1 + 1):
+        for i in range(qi0, qi1 + 1):
+            c = j * cols + i
+            for q in range(start[c], start[c + 1]):
+                k = items[q]
+                # Once per polygon: in the first cell where its span meets the query's.
+                if i != max(spans[k, 0], qi0) or j != max(spans[k, 1], qj0):
+                    continue
+                dx, dy = centres[k, 0] - x, centres[k, 1] - y
+                reach = max_range + radii[k]
+                dd = dx * dx + dy * dy
+                if dd > reach * reach:
+                    continue
+                cand[m] = k
+                near[m] = math.sqrt(dd) - radii[k]
+                m += 1
+    half_fov = -angle_min + inc
+    for q in np.argsort(near[:m]):
+        k = cand[q]
+        d = near[q]
+        if d > 0.0:  # the robot is outside the bounding circle: its cone is known
+            wx, wy = centres[k, 0] - x, centres[k, 1] - y
+            theta = math.atan2(-syaw * wx + cyaw * wy, cyaw * wx + syaw * wy)
+            half = math.asin(min(1.0, radii[k] / (d + radii[k]))) + 1e-9
+            lo, hi = theta - half, theta + half
+            # The cone, and its part wrapped past +-pi, against the field of view.
+            seen = False
+            for shift in (0.0, -_TWO_PI, _TWO_PI):
+                a, b = max(lo + shift, -half_fov), min(hi + shift, half_fov)
+                if a <= b and not _occluded(a, b, angle_min, inc, d - 1e-9, out):
+                    seen = True
+                    break
+            if not seen:
+                continue
+        _cast_polygon(
+            k,
+            x,
+            y,
+            cyaw,
+            syaw,
+            cos_b,
+            sin_b,
+            angle_min,
+            inc,
+            max_range,
+            polygons,
+            centres,
+            radii,
+            out,
+            True,
+        )
+    _encode(out, max_range, min_range)
+
+
+@njit(cache=True)
+def cast_scans(
+    poses,
+    cos_b,
+    sin_b,
+    angle_min,
+    inc,
+    max_range,
+    min_range,
+    polygons,
+    centres,
+    radii,
+    meta,
+    start,
+    items,
+    spans,
+    out,
+):  # pragma: no cover - compiled
+    """:func:`cast_scan_grid` for every row of poses (n, 3) into out (n, beams)."""
     for i in range(poses.shape[0]):
-        cast_scan(
+        cast_scan_grid(
             poses[i, 0],
             poses[i, 1],
             poses[i, 2],
@@ -162,6 +342,10 @@ def cast_scans(
             polygons,
             centres,
             radii,
+            meta,
+            start,
+            items,
+            spans,
             out[i],
         )
 
@@ -188,6 +372,10 @@ class Lidar:
             o.polygons,
             o.centres,
             o.radii,
+            o.grid.meta,
+            o.grid.start,
+            o.grid.items,
+            o.grid.spans,
         )
 
     def scan(
@@ -195,7 +383,7 @@ class Lidar:
     ) -> NDArray[np.float64]:
         """One scan from a pose; noise is drawn from ``rng`` when the model is on."""
         out = np.empty(self.config.beams)
-        cast_scan(float(x), float(y), float(yaw), *self._args(), out)
+        cast_scan_grid(float(x), float(y), float(yaw), *self._args(), out)
         return self.add_noise(out, rng)
 
     def scan_many(

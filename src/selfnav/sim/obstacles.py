@@ -9,12 +9,15 @@ slip between them.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import NDArray
 
 #: Thickness of the wall slabs outside the arena boundary, metres.
 WALL_THICKNESS_M = 0.2
+#: Side of a cell of the obstacle grid index, metres.
+GRID_CELL_M = 1.0
 
 
 def box_polygons(boxes: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -68,3 +71,53 @@ class Obstacles:
         centres = np.ascontiguousarray(every[:, :2])
         radii = np.hypot(every[:, 2], every[:, 3]) / 2.0
         return cls(polygons, centres, np.ascontiguousarray(radii), len(boxes))
+
+    @cached_property
+    def grid(self) -> ObstacleGrid:
+        """The uniform-grid index of these polygons (built on first use)."""
+        return ObstacleGrid.build(self.polygons)
+
+
+@dataclass(frozen=True)
+class ObstacleGrid:
+    """A uniform grid over the obstacles' bounding boxes: which polygons touch each cell.
+
+    A query (a scan's range, a move's reach) visits only the cells its square
+    covers, so its cost grows with the obstacles near the robot, not with all of a
+    building's thousands. A polygon spanning several cells is listed in each; a
+    query handles it once, in the first cell where its span and the query's meet
+    (no marks, no allocation).
+
+    Attributes:
+        meta: ``[x0, y0, cell_m, columns, rows]``.
+        start: (cells + 1,) offsets into ``items``, cell ``c = row * columns + column``.
+        items: polygon indices, cell by cell.
+        spans: (n, 4) ``[i0, j0, i1, j1]``: the cells (inclusive) each polygon covers.
+    """
+
+    meta: NDArray[np.float64]
+    start: NDArray[np.int64]
+    items: NDArray[np.int64]
+    spans: NDArray[np.int64]
+
+    @classmethod
+    def build(cls, polygons: NDArray[np.float64], cell_m: float = GRID_CELL_M) -> ObstacleGrid:
+        lo, hi = polygons.min(axis=1), polygons.max(axis=1)  # (n, 2) each
+        x0, y0 = float(lo[:, 0].min()), float(lo[:, 1].min())
+        cols = int((hi[:, 0].max() - x0) // cell_m) + 1
+        rows = int((hi[:, 1].max() - y0) // cell_m) + 1
+        spans = np.empty((len(polygons), 4), dtype=np.int64)
+        spans[:, 0] = np.clip((lo[:, 0] - x0) // cell_m, 0, cols - 1)
+        spans[:, 1] = np.clip((lo[:, 1] - y0) // cell_m, 0, rows - 1)
+        spans[:, 2] = np.clip((hi[:, 0] - x0) // cell_m, 0, cols - 1)
+        spans[:, 3] = np.clip((hi[:, 1] - y0) // cell_m, 0, rows - 1)
+        cells: list[list[int]] = [[] for _ in range(rows * cols)]
+        for k, (i0, j0, i1, j1) in enumerate(spans.tolist()):
+            for j in range(j0, j1 + 1):
+                for i in range(i0, i1 + 1):
+                    cells[j * cols + i].append(k)
+        start = np.zeros(rows * cols + 1, dtype=np.int64)
+        start[1:] = np.cumsum([len(c) for c in cells])
+        items = np.fromiter((k for c in cells for k in c), dtype=np.int64, count=int(start[-1]))
+        meta = np.array([x0, y0, cell_m, cols, rows], dtype=np.float64)
+        return cls(meta, start, items, spans)

@@ -1,4 +1,5 @@
-"""The parts a world is made of: boxes, start zones, and the error a bad one raises.
+"""The parts a world is made of: boxes, start zones, a goal, the frame of the map it
+came from, and the error a bad one raises.
 
 They sit below both the world model and its generator, which build worlds from them.
 """
@@ -36,6 +37,41 @@ class StartZone:
     x: float
     y: float
     r: float
+
+
+@dataclass(frozen=True)
+class Goal:
+    """A goal point (m) and the tolerance (m) within which the robot has reached it."""
+
+    x: float
+    y: float
+    r: float
+
+
+@dataclass(frozen=True)
+class MapFrame:
+    """Where a world built from a map sits in that map's frame.
+
+    ``(x, y, yaw)`` is the map-frame pose of the world's origin (the map image's
+    lower-left pixel, as ``map_server``'s ``origin``). Worlds are axis-aligned in
+    their own frame; this is how a pose a user reads off the map (in rviz, say)
+    becomes a world pose and back.
+    """
+
+    x: float = 0.0
+    y: float = 0.0
+    yaw: float = 0.0
+
+    def to_world(self, mx: float, my: float) -> tuple[float, float]:
+        """A map-frame point in the world frame."""
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        dx, dy = mx - self.x, my - self.y
+        return c * dx + s * dy, -s * dx + c * dy
+
+    def to_map(self, wx: float, wy: float) -> tuple[float, float]:
+        """A world-frame point in the map frame."""
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        return self.x + c * wx - s * wy, self.y + s * wx + c * wy
 
 
 def number(raw: Any, where: str) -> float:

@@ -1,7 +1,11 @@
-"""The world model: a walled rectangular arena, boxes, and start zones.
+"""The world model: a walled rectangular arena, boxes, start zones, optionally a goal.
 
-Worlds round-trip through the ``selfnav-world/1`` JSON format; loading validates
-every field and names the one at fault. The paper's arena comes from
+Worlds round-trip through JSON; loading validates every field and names the one at
+fault. A world with only the paper's parts (size, boxes, start zones) is written as
+``selfnav-world/1``, byte for byte as before, so its ``world_id`` never changes; one
+with a goal point, a map frame (built from a building's map, :mod:`selfnav.sim.maps`)
+or a layout kind is written as ``selfnav-world/2``, which adds those optional keys.
+Both formats are read. The paper's arena comes from
 :func:`selfnav.sim.worldgen.arena_layout` (``World.generate``).
 """
 
@@ -19,13 +23,20 @@ from numpy.typing import NDArray
 
 from selfnav import atomic
 from selfnav.frames import Pose
+from selfnav.sim import maps
 from selfnav.sim.collision import as_points, clearance_many
 from selfnav.sim.geometry import point_polygon_distance
 from selfnav.sim.obstacles import Obstacles, box_polygons
-from selfnav.sim.shapes import Box, StartZone, WorldError, number, record
+from selfnav.sim.shapes import Box, Goal, MapFrame, StartZone, WorldError, number, record
 from selfnav.sim.worldgen import ArenaConfig, arena_layout
 
+#: The paper's format: size, boxes, start zones.
 FORMAT = "selfnav-world/1"
+#: Adds the optional ``goal``, ``map_frame`` and ``kind``.
+FORMAT_V2 = "selfnav-world/2"
+FORMATS = (FORMAT, FORMAT_V2)
+_V1_KEYS = {"format", "width", "length", "boxes", "start_zones"}
+_V2_KEYS = _V1_KEYS | {"goal", "map_frame", "kind"}
 _TOL = 1e-9
 
 
@@ -35,12 +46,24 @@ class World:
 
     The first start zone is the initial one. Built worlds are always valid:
     the constructor runs the same checks as loading.
+
+    Attributes:
+        width, length: arena size along x (east) and y (north), metres.
+        boxes: the obstacles.
+        start_zones: where resets put the robot; the first is the initial one.
+        goal: a goal point and its tolerance, or None (the goal is then a bearing,
+            reached at the far wall, as in the paper).
+        frame: for a world built from a map, where it sits in the map's frame.
+        kind: the layout it was generated as (``office``, ``maze``, ...), or None.
     """
 
     width: float
     length: float
     boxes: tuple[Box, ...] = ()
     start_zones: tuple[StartZone, ...] = field(default_factory=tuple)
+    goal: Goal | None = None
+    frame: MapFrame | None = None
+    kind: str | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "boxes", tuple(self.boxes))
@@ -58,6 +81,12 @@ class World:
             "start_zones",
             tuple(StartZone(float(z.x), float(z.y), float(z.r)) for z in self.start_zones),
         )
+        if self.goal is not None:
+            g = self.goal
+            object.__setattr__(self, "goal", Goal(float(g.x), float(g.y), float(g.r)))
+        if self.frame is not None:
+            f = self.frame
+            object.__setattr__(self, "frame", MapFrame(float(f.x), float(f.y), float(f.yaw)))
 
     # -- validation -------------------------------------------------------------
     def _validate(self) -> None:
@@ -102,6 +131,25 @@ class World:
             for k, poly in enumerate(polygons):
                 if point_polygon_distance(zone.x, zone.y, poly) < zone.r - _TOL:
                     raise WorldError(f"{where}: zone at ({zone.x}, {zone.y}) overlaps boxes[{k}]")
+        self._validate_v2(polygons)
+
+    def _validate_v2(self, polygons: NDArray[np.float64]) -> None:
+        if self.goal is not None:
+            g = self.goal
+            for name in ("x", "y", "r"):
+                number(getattr(g, name), f"goal.{name}")
+            if g.r <= 0:
+                raise WorldError(f"goal.r: tolerance must be > 0, got {g.r}")
+            if not (0.0 <= g.x <= self.width and 0.0 <= g.y <= self.length):
+                raise WorldError(f"goal: ({g.x}, {g.y}) lies outside the arena")
+            for k, poly in enumerate(polygons):
+                if point_polygon_distance(g.x, g.y, poly) <= 0.0:
+                    raise WorldError(f"goal: ({g.x}, {g.y}) lies inside boxes[{k}]")
+        if self.frame is not None:
+            for name in ("x", "y", "yaw"):
+                number(getattr(self.frame, name), f"map_frame.{name}")
+        if self.kind is not None and not (isinstance(self.kind, str) and self.kind):
+            raise WorldError(f"kind: expected a non-empty string, got {self.kind!r}")
 
     # -- geometry ---------------------------------------------------------------
     @cached_property
@@ -123,25 +171,40 @@ class World:
         return bool(inside and self.clearance(np.array([[x, y]]))[0] > radius_m)
 
     # -- (de)serialisation -------------------------------------------------------
+    @property
+    def format(self) -> str:
+        """``selfnav-world/1`` unless the world uses a part only version 2 has."""
+        v2 = self.goal is not None or self.frame is not None or self.kind is not None
+        return FORMAT_V2 if v2 else FORMAT
+
     def to_dict(self) -> dict[str, Any]:
-        """The ``selfnav-world/1`` dictionary."""
-        return {
-            "format": FORMAT,
+        """The ``selfnav-world/1`` dictionary, or ``/2`` with its optional keys."""
+        out: dict[str, Any] = {
+            "format": self.format,
             "width": self.width,
             "length": self.length,
             "boxes": [{"x": b.x, "y": b.y, "w": b.w, "h": b.h, "yaw": b.yaw} for b in self.boxes],
             "start_zones": [{"x": z.x, "y": z.y, "r": z.r} for z in self.start_zones],
         }
+        if self.goal is not None:
+            out["goal"] = {"x": self.goal.x, "y": self.goal.y, "r": self.goal.r}
+        if self.frame is not None:
+            out["map_frame"] = {"x": self.frame.x, "y": self.frame.y, "yaw": self.frame.yaw}
+        if self.kind is not None:
+            out["kind"] = self.kind
+        return out
 
     @classmethod
     def from_dict(cls, data: Any) -> World:
-        """Build and validate a world from a ``selfnav-world/1`` dictionary."""
+        """Build and validate a world from a ``selfnav-world/1`` or ``/2`` dictionary."""
         if not isinstance(data, dict):
             raise WorldError(f"a world must be a JSON object, got {type(data).__name__}")
         fmt = data.get("format")
-        if fmt != FORMAT:
-            raise WorldError(f"format: expected {FORMAT!r}, got {fmt!r}")
-        unknown = set(data) - {"format", "width", "length", "boxes", "start_zones"}
+        if fmt not in FORMATS:
+            raise WorldError(
+                f"format: expected one of {', '.join(map(repr, FORMATS))}, got {fmt!r}"
+            )
+        unknown = set(data) - (_V1_KEYS if fmt == FORMAT else _V2_KEYS)
         if unknown:
             raise WorldError(f"unknown top-level field(s) {sorted(unknown)}")
         for name in ("width", "length", "boxes", "start_zones"):
@@ -158,7 +221,24 @@ class World:
             StartZone(**record(z, f"start_zones[{i}]", ("x", "y", "r"), {}))
             for i, z in enumerate(data["start_zones"])
         )
-        return cls(number(data["width"], "width"), number(data["length"], "length"), boxes, zones)
+        goal = frame = kind = None
+        if "goal" in data:
+            goal = Goal(**record(data["goal"], "goal", ("x", "y", "r"), {}))
+        if "map_frame" in data:
+            frame = MapFrame(**record(data["map_frame"], "map_frame", ("x", "y", "yaw"), {}))
+        if "kind" in data:
+            kind = data["kind"]
+            if not isinstance(kind, str):
+                raise WorldError(f"kind: expected a string, got {kind!r}")
+        return cls(
+            number(data["width"], "width"),
+            number(data["length"], "length"),
+            boxes,
+            zones,
+            goal=goal,
+            frame=frame,
+            kind=kind,
+        )
 
     def to_json(self) -> str:
         """Canonical JSON text: the same world always gives the same bytes."""
@@ -184,7 +264,7 @@ class World:
 
     @classmethod
     def load(cls, path: str | Path) -> World:
-        """Read and validate a ``selfnav-world/1`` JSON file."""
+        """Read and validate a ``selfnav-world/1`` or ``/2`` JSON file."""
         path = Path(path)
         try:
             text = path.read_text()
@@ -203,3 +283,23 @@ class World:
         config = ArenaConfig(**options)
         boxes, zones = arena_layout(seed, config)
         return cls(config.width_m, config.length_m, boxes, zones)
+
+    @classmethod
+    def from_map(
+        cls,
+        path: str | Path,
+        starts: tuple[tuple[float, float, float], ...] = (),
+        goal: tuple[float, float, float] | None = None,
+        unknown: str = "occupied",
+    ) -> World:
+        """A world from a ROS ``map_server`` YAML file (see :mod:`selfnav.sim.maps`).
+
+        ``starts`` and ``goal`` are ``(x, y, r)`` in the map frame and replace the
+        YAML's ``start_zones`` and ``goal`` keys when given.
+        """
+        spec = maps.read_spec(path)
+        try:
+            parts = maps.world_parts(spec, starts, goal, unknown)
+        except WorldError as exc:
+            raise WorldError(f"{path}: {exc}") from None
+        return cls(**parts)

@@ -1,0 +1,79 @@
+"""Layout kinds: seeded, valid, passable for the bumper, and available from the CLI."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from selfnav import Box, Simulator, StartZone, World
+from selfnav.cli import main
+from selfnav.sim import layouts
+
+KINDS = [k for k in layouts.KINDS if k != "arena"]
+
+
+@pytest.fixture(scope="module", params=KINDS)
+def layout(request) -> World:
+    return layouts.generate(request.param, seed=4)
+
+
+def test_same_kind_and_seed_same_world_byte_for_byte(layout):
+    again = layouts.generate(layout.kind, seed=4)
+    assert again.to_json() == layout.to_json()
+    assert layouts.generate(layout.kind, seed=5).to_json() != layout.to_json()
+
+
+def test_every_layout_is_passable_from_the_start_zone_to_the_goal_end(layout):
+    reach = layouts.passable(layout)
+    assert reach.to_goal
+    # Every start zone's centre is in the component flooded from zone 0.
+    for zone in layout.start_zones:
+        j, i = int(zone.y // reach.cell_m), int(zone.x // reach.cell_m)
+        assert reach.reachable[j, i], zone
+
+
+def test_layout_worlds_load_back_as_format_2_with_their_kind(layout, tmp_path):
+    layout.save(tmp_path / "W.json")
+    data = json.loads((tmp_path / "W.json").read_text())
+    assert data["format"] == "selfnav-world/2" and data["kind"] == layout.kind
+    assert World.load(tmp_path / "W.json") == layout
+
+
+def test_the_simulator_runs_in_every_layout(layout):
+    sim = Simulator(layout, seed=0)
+    for _ in range(20):
+        sim.reset()
+        assert np.isfinite(sim.scan()).any()
+        sim.step("STRAIGHT")
+
+
+def test_the_arena_kind_is_the_papers_arena():
+    assert layouts.generate("arena", seed=2).to_json() == World.generate(seed=2).to_json()
+
+
+def test_a_wall_across_the_world_makes_it_impassable():
+    zone = StartZone(10.0, 2.0, 0.75)
+    open_world = World(20.0, 30.0, (Box(10.0, 15.0, 18.0, 0.2),), (zone,))
+    closed = World(20.0, 30.0, (Box(10.0, 15.0, 20.0, 0.2),), (zone,))
+    narrow = World(20.0, 30.0, (Box(4.9, 15.0, 9.8, 0.2), Box(15.15, 15.0, 9.7, 0.2)), (zone,))
+    assert layouts.passable(open_world).to_goal
+    assert not layouts.passable(closed).to_goal
+    assert not layouts.passable(narrow).to_goal  # a 0.5 m gap: the 0.6 m bumper cannot pass
+
+
+def test_unknown_kinds_are_refused():
+    with pytest.raises(ValueError, match="unknown layout kind"):
+        layouts.generate("castle", 0)
+
+
+def test_cli_world_kind(tmp_path, capsys):
+    out, png = tmp_path / "W.json", tmp_path / "W.png"
+    assert (
+        main(["world", "--kind", "maze", "--seed", "3", "--out", str(out), "--png", str(png)]) == 0
+    )
+    assert World.load(out) == layouts.generate("maze", 3)
+    assert png.stat().st_size > 1000
+    assert main(["world", "--kind", "maze", "--rotated", "--out", str(out)]) == 2
+    assert "--rotated" in capsys.readouterr().err

@@ -14,6 +14,7 @@ from pathlib import Path
 
 from selfnav.cli.args import finite, non_negative_int, positive_int, world_from_args
 from selfnav.evaluation.protocol import PAPER_DECISIONS
+from selfnav.sim.realism import PROFILES
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -47,6 +48,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--goal-bearing", type=finite, default=0.0, help="goal bearing, degrees (0)")
     p.add_argument(
+        "--realism",
+        choices=PROFILES,
+        default="none",
+        help="sensor and motion realism profile (default: none, the perfect robot)",
+    )
+    p.add_argument(
         "--workers", type=positive_int, help="worker processes (default: min(runs, CPUs))"
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -75,6 +82,7 @@ def run(args: argparse.Namespace) -> int:
         goal_bearing_deg=args.goal_bearing,
         workers=workers,
         progress=not args.quiet and workers == 1,
+        realism=args.realism,
     )
     files = save_evaluation(evaluation, args.out)
     files["plot"] = plot_trajectories(evaluation, Path(args.out) / "trajectories.png")

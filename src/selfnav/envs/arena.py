@@ -21,6 +21,7 @@ from selfnav.decision import Decision
 from selfnav.frames import Pose, goal_direction
 from selfnav.readings import usable_ranges
 from selfnav.sim.lidar import LidarConfig
+from selfnav.sim.realism import Realism
 from selfnav.sim.simulator import Simulator
 from selfnav.sim.world import World
 
@@ -45,6 +46,9 @@ class ArenaEnv(gym.Env):
         goal_bonus: added on reaching the goal end.
         goal_bearing_deg: the goal bearing, degrees clockwise from north.
         lidar: scanner configuration (noise options included).
+        realism: sensor and motion realism, a :class:`~selfnav.sim.realism.Realism` or a
+            profile name (``none``, ``urg04lx``, ``harsh``); drawn from the env's seeded
+            generator.
         render_mode: None or ``"rgb_array"`` (a top-down picture around the robot).
     """
 
@@ -61,6 +65,7 @@ class ArenaEnv(gym.Env):
         goal_bearing_deg: float = 0.0,
         lidar: LidarConfig | None = None,
         render_mode: str | None = None,
+        realism: Realism | str | None = None,
     ) -> None:
         if observation not in ("image2", "image1", "ranges"):
             raise ValueError(
@@ -73,7 +78,9 @@ class ArenaEnv(gym.Env):
         if isinstance(world, str):
             world = World.load(world)
         self.world = world if world is not None else World.generate(seed=world_seed)
-        self.sim = Simulator(self.world, lidar=lidar, goal_bearing_deg=goal_bearing_deg)
+        self.sim = Simulator(
+            self.world, lidar=lidar, goal_bearing_deg=goal_bearing_deg, realism=realism
+        )
         self.observation_kind = observation
         self.reward_kind = reward
         self.collision_penalty = float(collision_penalty)

@@ -53,9 +53,11 @@ def run_one(
     decisions: int = PAPER_DECISIONS,
     goal_bearing_deg: float = 0.0,
     progress: bool = False,
+    realism: str = "none",
 ) -> RunResult:
-    """One run of the protocol; builds its own simulator and controller."""
-    sim = Simulator(world, seed=seed, goal_bearing_deg=goal_bearing_deg)
+    """One run of the protocol; builds its own simulator (with ``realism``, a profile
+    name of :class:`selfnav.sim.realism.Realism`) and controller."""
+    sim = Simulator(world, seed=seed, goal_bearing_deg=goal_bearing_deg, realism=realism)
     opts = dict(options)
     key = controller.strip().lower()
     if key in NEEDS_SIM:
@@ -72,8 +74,9 @@ def run_one(
 
 
 def _run_job(args: tuple) -> RunResult:
-    controller, options, world_dict, seed, decisions, goal = args
-    return run_one(controller, options, World.from_dict(world_dict), seed, decisions, goal)
+    controller, options, world_dict, seed, decisions, goal, realism = args
+    world = World.from_dict(world_dict)
+    return run_one(controller, options, world, seed, decisions, goal, realism=realism)
 
 
 @dataclass
@@ -89,6 +92,7 @@ class Evaluation:
     runs: list[RunResult]
     unseen: list[tuple[World, list[RunResult]]] = field(default_factory=list)
     seconds: float = 0.0
+    realism: str = "none"
 
     def report(self) -> dict[str, Any]:
         """The figures as JSON: headline mean/std, totals, per-seed and unseen worlds."""
@@ -101,6 +105,8 @@ class Evaluation:
             "goal_bearing_deg": self.goal_bearing_deg,
             "world_id": self.world.world_id,
         }
+        if self.realism != "none":  # absent for the perfect robot, as before realism existed
+            out["realism"] = self.realism
         out.update(summarise([r.metrics for r in self.runs]))
         out["per_seed"] = [_per_run(r) for r in self.runs]
         if self.unseen:
@@ -161,6 +167,7 @@ def evaluate(
     goal_bearing_deg: float = 0.0,
     workers: int = 1,
     progress: bool = False,
+    realism: str = "none",
 ) -> Evaluation:
     """Run the protocol for each seed on ``world`` (default arena) and on unseen worlds.
 
@@ -172,7 +179,12 @@ def evaluate(
         options: controller options (``output_bias=...`` for a model, ...).
         unseen_worlds: also run every seed on this many freshly generated worlds.
         workers: processes to spread runs over (1: in this process).
+        realism: a profile of :class:`selfnav.sim.realism.Realism` (``none``, ``urg04lx``,
+            ``harsh``); seeded by each run's seed.
     """
+    from selfnav.sim.realism import Realism
+
+    Realism.profile(realism)  # fail fast on a bad name
     if decisions <= 0:
         raise ValueError(f"decisions must be > 0, got {decisions}")
     seed_list = list(range(seeds)) if isinstance(seeds, int) else [int(s) for s in seeds]
@@ -187,7 +199,7 @@ def evaluate(
         load_controller(controller, **options)
     worlds = [world] + [World.generate(seed=UNSEEN_WORLD_SEED + k) for k in range(unseen_worlds)]
     jobs = [
-        (controller, options, w.to_dict(), s, decisions, goal_bearing_deg)
+        (controller, options, w.to_dict(), s, decisions, goal_bearing_deg, realism)
         for w in worlds
         for s in seed_list
     ]
@@ -198,9 +210,9 @@ def evaluate(
     else:
         results = []
         for job in jobs:
-            c, o, _, s, d, g = job
+            c, o, _, s, d, g, r = job
             w = worlds[len(results) // len(seed_list)]
-            results.append(run_one(c, o, w, s, d, g, progress=progress))
+            results.append(run_one(c, o, w, s, d, g, progress=progress, realism=r))
     k = len(seed_list)
     return Evaluation(
         controller=controller,
@@ -212,6 +224,7 @@ def evaluate(
         runs=results[:k],
         unseen=[(worlds[i], results[i * k : (i + 1) * k]) for i in range(1, len(worlds))],
         seconds=time.perf_counter() - started,
+        realism=realism,
     )
 
 

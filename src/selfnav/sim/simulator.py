@@ -20,6 +20,14 @@ from selfnav.sim.collision import rectangle_clearance, sweep_many
 from selfnav.sim.compass import CompassConfig, read_bearing_deg
 from selfnav.sim.kinematics import RobotConfig
 from selfnav.sim.lidar import Lidar, LidarConfig
+from selfnav.sim.realism import (
+    Realism,
+    disturbance_deg,
+    nearest_beams,
+    range_errors,
+    slipped,
+    urg_config,
+)
 from selfnav.sim.world import World
 
 #: The robot "reaches the goal end" within this distance of the far wall, metres.
@@ -48,7 +56,13 @@ class StepResult:
 
 
 class Simulator:
-    """A differential-drive robot with a lidar and a compass in a static world."""
+    """A differential-drive robot with a lidar and a compass in a static world.
+
+    ``realism`` (a :class:`~selfnav.sim.realism.Realism` or a profile name: ``none``,
+    ``urg04lx``, ``harsh``) makes :meth:`scan`, :meth:`bearing_deg` and :meth:`step`
+    behave like a real robot's; the batch forms :meth:`step_many` stay exact, and
+    :meth:`scan_many` applies the lidar part.
+    """
 
     def __init__(
         self,
@@ -60,6 +74,7 @@ class Simulator:
         compass: CompassConfig | None = None,
         goal_bearing_deg: float = 0.0,
         goal_margin_m: float = GOAL_MARGIN_M,
+        realism: Realism | str | None = None,
     ) -> None:
         if not math.isfinite(goal_bearing_deg):
             raise ValueError(f"goal_bearing_deg must be finite, got {goal_bearing_deg!r}")
@@ -67,6 +82,13 @@ class Simulator:
         self.robot = robot or RobotConfig()
         self._bumper = self.robot.bumper_array()
         self.lidar = Lidar(world.obstacles, lidar)
+        self.realism = Realism.parse(realism)
+        if self.realism.lidar.urg_beams:
+            urg = urg_config(self.lidar.config)
+            self._urg: Lidar | None = Lidar(world.obstacles, urg)
+            self._urg_index = nearest_beams(urg, self.lidar.config)
+        else:
+            self._urg = None
         self.compass = compass or CompassConfig()
         self.goal_bearing_deg = float(goal_bearing_deg)
         self.goal_margin_m = goal_margin_m
@@ -89,8 +111,20 @@ class Simulator:
 
     @property
     def bearing_deg(self) -> float:
-        """A magnetometer reading: compass bearing, degrees CW from north, maybe noisy."""
-        return read_bearing_deg(self._pose.yaw, self.compass, self.rng)
+        """A magnetometer reading: compass bearing, degrees CW from north, maybe noisy.
+
+        With compass realism, also its noise, bias and the disturbance near obstacles.
+        """
+        bearing = read_bearing_deg(self._pose.yaw, self.compass, self.rng)
+        c = self.realism.compass
+        if not c.active:
+            return bearing
+        p = self._pose
+        error = c.bias_deg + (self.rng.normal(0.0, c.noise_std_deg) if c.noise_std_deg else 0.0)
+        if c.disturbance_deg > 0:
+            clearance = float(self.world.clearance(np.array([[p.x, p.y]]))[0])
+            error += disturbance_deg(c, p.x, p.y, clearance)
+        return (bearing + error) % 360.0
 
     def fits(self, pose: Pose) -> bool:
         """Whether the robot's bumper fits at ``pose`` without touching anything."""
@@ -138,11 +172,21 @@ class Simulator:
     def scan(self) -> NDArray[np.float64]:
         """A lidar scan from the current pose: (beams,) metres, REP 117 encoded."""
         p = self._pose
-        return self.lidar.scan(p.x, p.y, p.yaw, self.rng)
+        if not self.realism.lidar.active:
+            return self.lidar.scan(p.x, p.y, p.yaw, self.rng)
+        return self.scan_many([[p.x, p.y, p.yaw]])[0]
 
     def scan_many(self, poses: ArrayLike) -> NDArray[np.float64]:
         """Scans (n, beams) from poses (n, 3) ``[x, y, yaw]``; the robot does not move."""
-        return self.lidar.scan_many(np.asarray(poses, dtype=np.float64), self.rng)
+        poses = np.asarray(poses, dtype=np.float64)
+        if not self.realism.lidar.active:
+            return self.lidar.scan_many(poses, self.rng)
+        if self._urg is not None:
+            ranges = self._urg.scan_many(poses)[:, self._urg_index]
+            ranges = self.lidar.add_noise(np.ascontiguousarray(ranges), self.rng)
+        else:
+            ranges = self.lidar.scan_many(poses, self.rng)
+        return range_errors(ranges, self.realism.lidar, self.lidar.config, self.rng)
 
     # -- motion --------------------------------------------------------------
     def at_goal(self, pose: Pose) -> bool:
@@ -154,7 +198,8 @@ class Simulator:
         """Drive one decision's arc; stop at the first contact if there is one."""
         decision = Decision.parse(decision)
         start = self._pose
-        ends, hit, travelled = self._sweep(start.as_array()[None], self._moves[int(decision)][None])
+        move = slipped(self._moves[int(decision)], self.realism.motion, self.rng)
+        ends, hit, travelled = self._sweep(start.as_array()[None], move[None])
         self._pose = Pose.from_array(ends[0])
         return StepResult(
             decision, start, self._pose, bool(hit[0]), float(travelled[0]), self.at_goal(self._pose)

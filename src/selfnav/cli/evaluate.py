@@ -22,6 +22,7 @@ from selfnav.cli.args import (
     world_from_args,
 )
 from selfnav.evaluation.protocol import PAPER_DECISIONS
+from selfnav.sim.realism import PROFILES
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -75,6 +76,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--shield", action="store_true", help="run a model behind the safety shield")
     p.add_argument(
+        "--realism",
+        choices=PROFILES,
+        default="none",
+        help="sensor and motion realism profile (default: none, the perfect robot)",
+    )
+    p.add_argument(
         "--workers", type=positive_int, help="worker processes (default: min(runs, CPUs))"
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -125,6 +132,7 @@ def run(args: argparse.Namespace) -> int:
         start=args.start,
         layouts=layouts,
         turn_worlds=turn,
+        realism=args.realism,
     )
     files = save_evaluation(evaluation, args.out)
     files["plot"] = plot_trajectories(evaluation, Path(args.out) / "trajectories.png")

@@ -75,9 +75,11 @@ def run_one(
     goal_bearing_deg: float = 0.0,
     progress: bool = False,
     start: str = "random",
+    realism: str = "none",
 ) -> RunResult:
-    """One run of the protocol; builds its own simulator and controller."""
-    sim = Simulator(world, seed=seed, goal_bearing_deg=goal_bearing_deg)
+    """One run of the protocol; builds its own simulator (with ``realism``, a profile
+    name of :class:`selfnav.sim.realism.Realism`) and controller."""
+    sim = Simulator(world, seed=seed, goal_bearing_deg=goal_bearing_deg, realism=realism)
     opts = dict(options)
     key = controller.strip().lower()
     if key in NEEDS_SIM:
@@ -101,9 +103,11 @@ def run_one(
 
 
 def _run_job(args: tuple) -> RunResult:
-    controller, options, world_dict, seed, decisions, goal, start = args
+    controller, options, world_dict, seed, decisions, goal, start, realism = args
     world = World.from_dict(world_dict)
-    return run_one(controller, options, world, seed, decisions, goal, start=start)
+    return run_one(
+        controller, options, world, seed, decisions, goal, start=start, realism=realism
+    )
 
 
 @dataclass
@@ -121,6 +125,7 @@ class Evaluation:
     seconds: float = 0.0
     start: str = "random"
     layouts: list[str] = field(default_factory=list)
+    realism: str = "none"
 
     def report(self) -> dict[str, Any]:
         """The figures as JSON: headline mean/std, totals, per-seed and unseen worlds."""
@@ -134,6 +139,8 @@ class Evaluation:
             "start": self.start,
             "world_id": self.world.world_id,
         }
+        if self.realism != "none":  # absent for the perfect robot, as before realism existed
+            out["realism"] = self.realism
         out.update(summarise([r.metrics for r in self.runs]))
         out["per_seed"] = [_per_run(r) for r in self.runs]
         if self.unseen:
@@ -222,6 +229,7 @@ def evaluate(
     start: str = "random",
     layouts: list[str] | tuple[str, ...] = (),
     turn_worlds: bool = False,
+    realism: str = "none",
 ) -> Evaluation:
     """Run the protocol for each seed on ``world`` (default arena) and on unseen worlds.
 
@@ -238,7 +246,12 @@ def evaluate(
         layouts: also one unseen world of each of these layout kinds.
         turn_worlds: turn every generated world so its far end lies along the goal
             bearing (the given ``world`` too, when it was generated here).
+        realism: a profile of :class:`selfnav.sim.realism.Realism` (``none``, ``urg04lx``,
+            ``harsh``); seeded by each run's seed.
     """
+    from selfnav.sim.realism import Realism
+
+    Realism.profile(realism)  # fail fast on a bad name
     if decisions <= 0:
         raise ValueError(f"decisions must be > 0, got {decisions}")
     seed_list = list(range(seeds)) if isinstance(seeds, int) else [int(s) for s in seeds]
@@ -262,7 +275,7 @@ def evaluate(
             world = turn_to_goal(world, goal_bearing_deg)
     worlds = [world, *others]
     jobs = [
-        (controller, options, w.to_dict(), s, decisions, goal_bearing_deg, start)
+        (controller, options, w.to_dict(), s, decisions, goal_bearing_deg, start, realism)
         for w in worlds
         for s in seed_list
     ]
@@ -273,9 +286,9 @@ def evaluate(
     else:
         results = []
         for job in jobs:
-            c, o, _, s, d, g, st = job
+            c, o, _, s, d, g, st, r = job
             w = worlds[len(results) // len(seed_list)]
-            results.append(run_one(c, o, w, s, d, g, progress=progress, start=st))
+            results.append(run_one(c, o, w, s, d, g, progress=progress, start=st, realism=r))
     k = len(seed_list)
     return Evaluation(
         controller=controller,
@@ -289,6 +302,7 @@ def evaluate(
         seconds=time.perf_counter() - started,
         start=start,
         layouts=list(layouts),
+        realism=realism,
     )
 
 

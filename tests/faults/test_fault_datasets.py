@@ -237,3 +237,11 @@ def test_a_directory_without_a_shard_list_is_refused_unless_allowed(tmp_path, re
     assert "no _manifest.json" in refused("stats", tmp_path / "old")
     rc, out, err = cli("stats", tmp_path / "old", "--allow-partial")
     assert rc == 0 and "cannot be verified" in err and json.loads(out)["records"] == 90
+
+
+def test_an_edited_manifest_is_refused(job, refused):
+    path = job / records.MANIFEST_NAME
+    text = json.loads(path.read_text())
+    text["seed"] = 7  # claims another job
+    path.write_text(json.dumps(text))
+    assert "job_hash does not match" in refused("stats", job)

@@ -266,14 +266,16 @@ def test_scan_to_image_refuses_bad_inputs(ranges, bearing, goal, expect):
         scan_to_image(ranges, bearing, goal)
 
 
+@pytest.fixture(scope="module")
+def env():
+    """One Gymnasium env for the tests below (they only reset and step it)."""
+    gym = pytest.importorskip("gymnasium")
+    import selfnav.envs  # noqa: F401
+
+    return gym.make("selfnav/Arena-v0").unwrapped
+
+
 class TestGymnasium:
-    @pytest.fixture(scope="class")
-    def env(self):
-        gym = pytest.importorskip("gymnasium")
-        import selfnav.envs  # noqa: F401
-
-        return gym.make("selfnav/Arena-v0").unwrapped
-
     @pytest.mark.parametrize(
         "options, expect",
         [

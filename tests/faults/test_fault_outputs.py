@@ -163,6 +163,14 @@ def test_collect_refuses_chunks_that_cannot_fit_in_memory(tmp_path, refused):
     assert not (tmp_path / "big").exists()
 
 
+def test_train_refuses_a_training_set_that_cannot_fit_in_memory(job, tmp_path, refused):
+    pytest.importorskip("torch")
+    line = refused(
+        "train", job, "--image", "2x67", "--per-decision", 10**10, "--out", tmp_path / "m"
+    )
+    assert "--per-decision 10,000,000,000" in line and "of memory" in line
+
+
 def test_workers_are_capped_at_a_multiple_of_the_cpus(tmp_path, cli):
     workers, note = resources.cap_workers(1000)
     assert workers == resources.WORKERS_PER_CPU * (os.cpu_count() or 1)
@@ -225,6 +233,10 @@ def test_a_failed_collect_leaves_no_manifest_behind(tmp_path, refused, cli):
     assert "good must be at most" in refused(
         "collect", "--good", str(2**64), "--out", out, "--quiet"
     )
+    assert not out.exists()
+    # A job that fails in its first chunk (no confirmed decision in its budget).
+    line = refused("collect", "--good", "5", "--horizon", "900", "--out", out, "--quiet")
+    assert "chunk 0: only 0 good decisions" in line and "--horizon 900" in line
     assert not out.exists()
     rc, _, _ = cli("collect", "--good", "100", "--seed", "5", "--out", out, "--quiet")
     assert rc == 0

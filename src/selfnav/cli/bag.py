@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import shutil
 from pathlib import Path
 
+from selfnav import atomic
 from selfnav.cli.args import finite, run_file
 
 
@@ -66,7 +68,16 @@ def run_export(args: argparse.Namespace) -> int:
     source = run_file(args.run)
     if args.out.exists():
         raise ValueError(f"{args.out} exists already; choose a new bag directory")
-    bag = export_run(Trajectory.load(source), args.out, args.storage)
+    run = Trajectory.load(source)
+    # Written in a hidden folder beside --out (under its own name, which the bag's files
+    # are named after), then renamed: a failure leaves no half bag.
+    scratch = atomic.temporary_name(args.out)
+    scratch.mkdir(parents=True)
+    try:
+        export_run(run, scratch / args.out.name, args.storage)
+        bag = atomic.publish_directory(scratch / args.out.name, args.out)
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
     print(f"wrote {bag} ({args.storage})")
     return 0
 

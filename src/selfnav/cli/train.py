@@ -27,6 +27,8 @@ from selfnav.data.images import Downsample
 from selfnav.data.records import SOURCES
 from selfnav.data.training_sets import PER_DECISION, Kind
 from selfnav.model.training import PROFILES, TrainConfig
+from selfnav.resources import check_memory
+from selfnav.vocabulary import DECISIONS
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -77,6 +79,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+#: Memory a training image's pixel takes while training: the uint8 image, its float32
+#: centred copies (numpy and torch), batches and augmentation: an estimate, rounded up.
+BYTES_PER_PIXEL = 12
+
+
 def check_out(out: Path, data: Path, force: bool) -> None:
     """Refuse an ``--out`` that would overwrite something by surprise, before any work."""
     from selfnav.data.records import MANIFEST_NAME
@@ -124,6 +131,11 @@ def run(args: argparse.Namespace) -> int:
         else "collision-avoidance"
     )
     spec = ModelSpec.from_image_type(args.image, downsampling=args.downsampling)
+    images = len(DECISIONS) * args.per_decision
+    check_memory(
+        images * spec.rows * spec.width * BYTES_PER_PIXEL,
+        f"--per-decision {args.per_decision:,} ({images:,} {spec.image_type} images)",
+    )
     data = build_training_set(
         args.data,
         rows=spec.rows,

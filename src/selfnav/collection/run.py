@@ -48,9 +48,10 @@ DISK_BYTES_PER_GOOD = 1_200
 MEMORY_BYTES_PER_GOOD = 12_000
 
 
-def forget_empty_job(out: Path) -> None:
+def forget_empty_job(out: Path, created: bool) -> None:
     """After a failed start, remove the manifest of a job that wrote no shard (so the
-    corrected rerun is not blocked), and ``out`` itself if that leaves it empty."""
+    corrected rerun is not blocked), and ``out`` itself if this run ``created`` it and
+    that leaves it empty."""
     try:
         manifest = records.read_manifest(out)
     except records.RecordError:
@@ -58,8 +59,9 @@ def forget_empty_job(out: Path) -> None:
     if manifest is None or manifest.shards or shard_files(out):
         return
     (out / records.MANIFEST_NAME).unlink(missing_ok=True)
-    with contextlib.suppress(OSError):
-        out.rmdir()
+    if created:
+        with contextlib.suppress(OSError):
+            out.rmdir()
 
 
 def collect(
@@ -102,6 +104,7 @@ def collect(
     if not resume:
         check_resources(out, config, config.good, workers)
     manifest = job_manifest(world, config, robot)
+    created = not out.exists()
     done = prepare_directory(out, manifest, config, resume)
     try:
         if resume:
@@ -122,7 +125,7 @@ def collect(
             started,
         )
     except BaseException:
-        forget_empty_job(out)
+        forget_empty_job(out, created)
         raise
     summary.seconds = time.perf_counter() - started
     return summary

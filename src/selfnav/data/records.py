@@ -29,10 +29,13 @@ The columns (:data:`SCHEMA`; every one required):
 ==================  =========================  ========================================
 
 Shards are written atomically (a hidden temporary file, then a rename), so a
-killed writer leaves only whole shards. Files whose names start with ``.`` or
-``_`` are not shards: pyarrow skips them, and the directory's manifest
-(``_manifest.json``: world, format, mode, seed and target of the job that wrote
-it) lives there. Readers here validate every shard and name the file at fault.
+killed writer leaves only whole shards, with a CRC-32 on every Parquet page. Files
+whose names start with ``.`` or ``_`` are not shards: pyarrow skips them, and the
+directory's manifest (``_manifest.json``: the job that wrote it and, from version 2,
+every shard with its size and SHA-256) lives there. The readers here check one
+shard's structure and checksums and name the file at fault; whether a directory is
+complete, unmixed and unchanged is :mod:`selfnav.data.dataset`'s job, the reader
+every command uses.
 """
 
 from __future__ import annotations
@@ -447,8 +450,11 @@ class Manifest:
     version: int = MANIFEST_VERSION
 
     def to_json(self) -> str:
-        """Canonical JSON text."""
-        return json.dumps(asdict(self), indent=1, sort_keys=True) + "\n"
+        """Canonical JSON text (with :attr:`job_hash`, for people and for a check on read)."""
+        data = asdict(self)
+        if self.version >= 2:
+            data["job_hash"] = self.job_hash
+        return json.dumps(data, indent=1, sort_keys=True) + "\n"
 
     def identity(self) -> dict[str, Any]:
         """The job, without what it has written so far."""
@@ -514,10 +520,14 @@ def read_manifest(directory: str | os.PathLike) -> Manifest | None:
         raise RecordError(
             f"{path}: records format {data.get('format')!r}, this selfnav reads {FORMAT!r}"
         )
+    written_hash = data.pop("job_hash", None)
     try:
-        return Manifest(**data)
+        manifest = Manifest(**data)
     except TypeError as exc:
         raise RecordError(f"{path}: not a selfnav manifest ({exc})") from None
+    if written_hash is not None and written_hash != manifest.job_hash:
+        raise RecordError(f"{path}: its job_hash does not match the job it names (edited?)")
+    return manifest
 
 
 def _short(exc: BaseException) -> str:

@@ -25,7 +25,22 @@ _METRIC_FIELDS = tuple(RunMetrics.__dataclass_fields__)
 
 def load_runs(cache: StepCache, row: Row) -> list[dict[str, Any]]:
     """The run.json of every evaluation step of a row, in step order."""
-    return [json.loads((cache.path(s) / RUN_FILE).read_text()) for s in row.evaluations]
+    return [_load_run(cache.path(s) / RUN_FILE) for s in row.evaluations]
+
+
+def _load_run(path: Path) -> dict[str, Any]:
+    """One run.json, checked for the metrics the results need (a clear error otherwise:
+    steps cached before they listed their files are not verified by the runner)."""
+    try:
+        run = json.loads(path.read_bytes().decode("utf-8"))
+    except (OSError, ValueError, RecursionError) as exc:
+        raise ValueError(
+            f"{path}: unreadable run ({str(exc)[:80]}); delete its step folder"
+        ) from None
+    missing = [k for k in _METRIC_FIELDS if not isinstance(run, dict) or k not in run]
+    if missing:
+        raise ValueError(f"{path}: not a run record (no {missing[0]!r}); delete its step folder")
+    return run
 
 
 def row_result(cache: StepCache, row: Row) -> dict[str, Any]:

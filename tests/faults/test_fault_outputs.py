@@ -227,7 +227,7 @@ def test_an_empty_out_is_refused_in_one_line(capsys):
 
 def test_a_failed_collect_leaves_no_manifest_behind(tmp_path, refused, cli):
     out = tmp_path / "d"
-    assert "seed must be in 0.." in refused(
+    assert "seed must be at most 9223372036854775807" in refused(
         "collect", "--good", "100", "--seed", str(2**64), "--out", out, "--quiet"
     )
     assert "good must be at most" in refused(

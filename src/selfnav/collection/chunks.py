@@ -30,8 +30,11 @@ from selfnav.sim.lidar import Lidar
 from selfnav.sim.world import World
 
 
-class CollectionError(ValueError):
-    """A chunk that cannot be collected as asked (the world or the options leave no room)."""
+class CollectionError(ValueError, RuntimeError):
+    """A chunk that cannot be collected as asked (the world or the options leave no room).
+
+    A ``ValueError`` (the command line prints it as one line), and still the
+    ``RuntimeError`` it was before."""
 
 
 #: Rows scanned per compiled call when a chunk's table is built (bounds memory).

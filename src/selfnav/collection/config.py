@@ -67,9 +67,11 @@ class CollectConfig:
                 raise ValueError(f"{name} must be at most {INT64_MAX}, got {value}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)):
             raise ValueError(f"seed must be a whole number, got {self.seed!r}")
-        if not 0 <= self.seed <= INT64_MAX:
+        if self.seed < 0:
+            raise ValueError(f"seed must be >= 0, got {self.seed}")
+        if self.seed > INT64_MAX:
             raise ValueError(
-                f"seed must be in 0..{INT64_MAX} (records store it as int64), got {self.seed}"
+                f"seed must be at most {INT64_MAX} (records store it as int64), got {self.seed}"
             )
         if not math.isfinite(self.goal_bearing_deg):
             raise ValueError(f"goal_bearing_deg must be finite, got {self.goal_bearing_deg!r}")

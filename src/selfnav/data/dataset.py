@@ -392,7 +392,7 @@ def open_dataset(directory: str | os.PathLike, allow_partial: bool = False) -> D
             kept.append(entry)
     if manifest.good:
         good = sum(e.good for e in entries)
-        chunks = len(records_chunk_targets(manifest))
+        chunks = chunk_count(manifest)
         if good < manifest.good:
             problem(
                 f"{directory}: incomplete collection: {len(entries)} of {chunks} shards, "
@@ -417,9 +417,8 @@ def _usable(dataset: Dataset, entry: ShardEntry) -> bool:
     return True
 
 
-def records_chunk_targets(manifest: records.Manifest) -> list[int]:
-    """Good records per chunk of a collection job's manifest."""
+def chunk_count(manifest: records.Manifest) -> int:
+    """Chunks (so shards) of a collection job's manifest, counted without listing them."""
     if manifest.chunk_good <= 0:
-        return [manifest.good] if manifest.good else []
-    full, rest = divmod(manifest.good, manifest.chunk_good)
-    return [manifest.chunk_good] * full + ([rest] if rest else [])
+        return 1 if manifest.good else 0
+    return -(-manifest.good // manifest.chunk_good)

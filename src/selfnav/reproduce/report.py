@@ -49,7 +49,7 @@ _CAPTIONS = {
 
 
 def _pct(stat: dict[str, float] | None) -> str:
-    if stat is None:
+    if stat is None or stat.get("mean") is None:
         return "—"
     return f"{100 * stat['mean']:.1f} % ± {100 * stat['std']:.1f}"
 
@@ -97,13 +97,24 @@ def write_csv(results: dict[str, Any], experiment: str, path: Path) -> Path:
 
 
 def _metric_table(rows: list[dict[str, Any]]) -> tuple[list[str], list[list[str]]]:
-    header = ["row", "direction", "north time", "collision avoidance", "arrivals", "runs"]
+    header = [
+        "row",
+        "direction",
+        "north time",
+        "collision avoidance",
+        "success",
+        "SPL",
+        "arrivals",
+        "runs",
+    ]
     body = [
         [
             r["label"],
             _pct(r["direction"]),
             _pct(r["north_time"]),
             _pct(r["collision_avoidance"]),
+            _pct(r.get("success_rate")),
+            _pct(r.get("spl")),
             str(r["goal_arrivals"]),
             str(r["runs"]),
         ]

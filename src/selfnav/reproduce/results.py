@@ -32,7 +32,7 @@ def row_result(cache: StepCache, row: Row) -> dict[str, Any]:
     runs = load_runs(cache, row)
     home = [r for s, r in zip(row.evaluations, runs, strict=True) if s.config["world"] == 0]
     unseen = [r for s, r in zip(row.evaluations, runs, strict=True) if s.config["world"] != 0]
-    metrics = [RunMetrics(**{k: r[k] for k in _METRIC_FIELDS}) for r in home]
+    metrics = [RunMetrics(**{k: r[k] for k in _METRIC_FIELDS if k in r}) for r in home]
     out: dict[str, Any] = {
         "id": row.id,
         "experiment": row.experiment,
@@ -48,7 +48,7 @@ def row_result(cache: StepCache, row: Row) -> dict[str, Any]:
         out["models"] = [m.key for m in row.models]
     if unseen:
         out["unseen_worlds"] = summarise(
-            [RunMetrics(**{k: r[k] for k in _METRIC_FIELDS}) for r in unseen]
+            [RunMetrics(**{k: r[k] for k in _METRIC_FIELDS if k in r}) for r in unseen]
         )
     return out
 

@@ -144,12 +144,21 @@ class Probe:
         self.heard: dict[str, list[tuple[float, Any]]] = {}
 
     def listen(self, cls: type, topic: str, qos: Any = 10) -> list[tuple[float, Any]]:
-        """Keep every message on ``topic`` as (wall-clock receive time, message)."""
+        """Keep every message on ``topic`` as (monotonic receive time, message)."""
         heard = self.heard.setdefault(topic, [])
         self.node.create_subscription(
             cls, topic, lambda m: heard.append((time.monotonic(), m)), qos
         )
         return heard
+
+    def listen_sent(self, cls: type, topic: str, qos: Any = 10) -> list[tuple[float, Any]]:
+        """Keep every message on ``topic`` as (publication time, message): the source
+        timestamp DDS carries, system clock seconds, free of this process's delays."""
+        sent: list[tuple[float, Any]] = []
+        self.node.create_subscription(
+            cls, topic, lambda m, info: sent.append((info["source_timestamp"] * 1e-9, m)), qos
+        )
+        return sent
 
     def spin_for(self, seconds: float) -> None:
         end = time.monotonic() + seconds

@@ -32,14 +32,16 @@ class Feeder:
         self.scan_pub = self.probe.node.create_publisher(LaserScan, "scan", qos)
         self.imu_pub = self.probe.node.create_publisher(Imu, "imu", qos)
         self.cmds = self.probe.listen(Twist, "cmd_vel")
-        self.last_scan_s = -math.inf
+        self.sent_cmds = self.probe.listen_sent(Twist, "cmd_vel")
+        self.last_scan_stamp_s = -math.inf
 
     def scan(self, ranges=None, **fields) -> None:
         ranges = np.full(MODEL.beams, np.inf) if ranges is None else ranges
         fields = {"angle_min": MODEL.angle_min, "angle_increment": MODEL.angle_increment} | fields
-        msg = messages.laserscan(ranges, stamp_ns=self.probe.now_ns(), **fields)
+        stamp_ns = self.probe.now_ns()
+        msg = messages.laserscan(ranges, stamp_ns=stamp_ns, **fields)
         self.scan_pub.publish(rclpy_message(msg, LaserScan))
-        self.last_scan_s = time.monotonic()
+        self.last_scan_stamp_s = stamp_ns * 1e-9
 
     def imu(self, norm: float = 1.0) -> None:
         msg = rclpy_message(messages.imu(math.pi / 2, stamp_ns=self.probe.now_ns()), Imu)
@@ -98,16 +100,18 @@ def test_a_stale_scan_stops_the_robot_within_max_age_and_one_period(tmp_path, fe
     ) as nav:
         feeder.drive_until_moving(nav)
         feeder.scan()  # the last scan; the heading stays fresh
-        last = feeder.last_scan_s
-        stopped = lambda: any(is_stop(m) for when, m in feeder.cmds if when > last)  # noqa: E731
+        last = feeder.last_scan_stamp_s
+        sent = feeder.sent_cmds
+        stopped = lambda: any(is_stop(m) for when, m in sent if when > last)  # noqa: E731
         assert feeder.probe.spin_until(stopped, 5.0, feeder.imu), nav.log()
-        first_stop = min(when for when, m in feeder.cmds if when > last and is_stop(m))
+        first_stop = min(when for when, m in sent if when > last and is_stop(m))
         feeder.drive_until_moving(nav)  # fresh scans again: it drives on
         nav.stop()
+    # on the wire: the zero Twist's publication time against the last scan's stamp. A
+    # decision's move lasts 3.2 s, so only the stale scan stops it, and no later than
+    # max_age + one period (plus 0.05 s for the node's scheduling on a shared machine)
     delay = first_stop - last
-    # a decision's move lasts 3.2 s: only the stale scan stops it, and no later than
-    # max_age + one period (plus 0.1 s for delivery and scheduling on a shared machine)
-    assert max_age - 0.02 <= delay <= max_age + 1.0 / rate + 0.1, delay
+    assert max_age <= delay <= max_age + 1.0 / rate + 0.05, delay
     assert "scan older than 0.5 s" in nav.log()
 
 

@@ -78,3 +78,13 @@ def test_the_readme_documents_every_parameter():
     text = README.read_text()
     for param in (*NAVIGATOR_PARAMS, *SIM_PARAMS, *RECORDER_PARAMS):
         assert f"`{param.name}`" in text, param.name
+
+
+def test_the_recorder_needs_a_new_bag_directory(tmp_path):
+    with pytest.raises(ParameterError, match="parameter out must name"):
+        record.open_writer("", "mcap")
+    with pytest.raises(ParameterError, match="exists already"):
+        record.open_writer(str(tmp_path), "mcap")
+    writer = record.open_writer(str(tmp_path / "new"), "mcap")
+    writer.close()
+    assert (tmp_path / "new" / "metadata.yaml").exists()

@@ -1,23 +1,25 @@
 """Benchmarks of the ROS 2 nodes (issue 11) on a real DDS graph on this machine.
 
-* decision latency of ``selfnav-ros``: from a scan received to its Twist published,
-  as the node logs it at debug level, and the round trip a probe sees on the wire
-  (scan published -> Twist received); median and p99 over ``--decisions`` scenes
-  from the default arena;
-* the closed loop: ``selfnav-ros-sim`` (lockstep) and ``selfnav-ros`` with VFH from
-  the start zone to the goal end of the default arena, wall and simulated time.
+Runs the closed loop the tests run: ``selfnav-ros-sim`` in lockstep and ``selfnav-ros``
+as two processes, from the start zone to the goal end of the default arena, and
+measures
 
-The probe owns the clock (``use_sim_time``): it steps /clock past each move's end, so
-a decision every few milliseconds needs no 3.2 s moves. Run::
+* the node's decision latency, scan received -> cmd_vel published, as the node logs it
+  at debug level;
+* the same on the wire: the decision Twist's publication time minus its scan's, both
+  as DDS carries them (the source timestamps), so it includes the scan's delivery to
+  the node and rclpy's message conversion;
+* the run's wall and simulated time.
 
-    python benchmarks/bench_ros.py [--decisions 500] [--controller vfh] [--no-closed-loop]
+Run::
+
+    python benchmarks/bench_ros.py [--runs 2] [--controller vfh|MODEL.onnx]
 """
 
 from __future__ import annotations
 
 import argparse
-import array
-import math
+import itertools
 import os
 import random
 import re
@@ -31,10 +33,10 @@ from pathlib import Path
 import numpy as np
 
 from selfnav import Pose, Simulator, World
-from selfnav.lidar import LidarConfig
-from selfnav.ros.heading import quaternion_yaw, yaw_quaternion
+from selfnav.ros.heading import quaternion_yaw
 
 LATENCY = re.compile(r"decision \w+: ([\d.]+) ms from scan received")
+STEP_HZ = "5.0"
 
 
 def start(module: str, log: Path, *params: str) -> subprocess.Popen:
@@ -51,114 +53,36 @@ def stop(proc: subprocess.Popen) -> None:
     proc.wait(20)
 
 
-def scenes(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """Scans and bearings at ``n`` random free poses of the default arena."""
-    world = World.generate(seed=0)
-    rng = np.random.default_rng(seed)
-    poses = []
-    while len(poses) < n:
-        p = rng.uniform([0, 0, -math.pi], [world.width, world.length, math.pi])
-        if world.is_free(p[:2], 0.35):
-            poses.append(p)
-    poses = np.array(poses)
-    return Simulator(world, seed=seed).scan_many(poses), poses[:, 2]
-
-
-def percentiles(values: list[float]) -> str:
-    a = np.array(values)
-    return f"median {np.median(a):.3f} ms, p99 {np.percentile(a, 99):.3f} ms (n={len(a)})"
-
-
-def latency(controller: str, n: int, workdir: Path) -> None:
+def run(controller: str, workdir: Path) -> tuple[list[float], list[float], float, float]:
+    """One closed-loop run: node latencies, wire latencies (ms), simulated and wall time."""
     import rclpy
     from geometry_msgs.msg import Twist
-    from rosgraph_msgs.msg import Clock
-    from sensor_msgs.msg import Imu, LaserScan
-
-    ranges, yaws = scenes(n)
-    lidar = LidarConfig()
-    log = workdir / "nav.log"
-    nav = start("node", log, f"controller:={controller}", "use_sim_time:=true")
-    rclpy.init()
-    probe = rclpy.create_node("bench_probe")
-    pub_clock = probe.create_publisher(Clock, "/clock", 10)
-    pub_scan = probe.create_publisher(LaserScan, "scan", 10)
-    pub_imu = probe.create_publisher(Imu, "imu", 10)
-    heard: list[tuple[float, float]] = []
-    probe.create_subscription(
-        Twist, "cmd_vel", lambda m: heard.append((time.perf_counter(), m.linear.x)), 10
-    )
-
-    def spin_until(done, timeout: float) -> bool:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end and not done():
-            rclpy.spin_once(probe, timeout_sec=0.005)
-        return done()
-
-    def stamp(msg, t: float) -> None:
-        msg.header.stamp.sec, msg.header.stamp.nanosec = int(t), int(round((t % 1) * 1e9))
-
-    round_trips: list[float] = []
-    missed = 0
-    t = 10.0
-    try:
-        for i in range(-20, n):  # the first 20 warm up (discovery, first decisions)
-            t += 4.0  # past the last move's end
-            clock = Clock()
-            clock.clock.sec, clock.clock.nanosec = int(t), 0
-            pub_clock.publish(clock)
-            count = len(heard)
-            if not spin_until(lambda c=count: len(heard) > c and heard[-1][1] == 0.0, 2.0):
-                missed += 1
-                continue
-            imu = Imu()
-            stamp(imu, t)
-            q = imu.orientation
-            q.x, q.y, q.z, q.w = yaw_quaternion(float(yaws[i % n]))
-            pub_imu.publish(imu)
-            probe_spin = time.perf_counter()
-            while time.perf_counter() - probe_spin < 0.005:
-                rclpy.spin_once(probe, timeout_sec=0.001)
-            scan = LaserScan()
-            stamp(scan, t)
-            scan.angle_min, scan.angle_increment = lidar.angle_min, lidar.angle_increment
-            scan.angle_max = lidar.angle_min + (lidar.beams - 1) * lidar.angle_increment
-            scan.range_min, scan.range_max = lidar.min_range_m, lidar.max_range_m
-            scan.ranges = array.array("f", ranges[i % n].astype(np.float32).tobytes())
-            count = len(heard)
-            sent = time.perf_counter()
-            pub_scan.publish(scan)
-            moving = lambda c=count: any(v != 0.0 for _, v in heard[c:])  # noqa: E731
-            if not spin_until(moving, 2.0):
-                missed += 1
-            elif i >= 0:
-                first = next(when for when, v in heard[count:] if v != 0.0)
-                round_trips.append((first - sent) * 1e3)
-    finally:
-        probe.destroy_node()
-        rclpy.shutdown()
-        stop(nav)
-    logged = [float(m) for m in LATENCY.findall(log.read_text())][20:]
-    print(f"controller {controller}, {n} decisions ({missed} scenes got no answer in 2 s)")
-    print(f"  node (scan received -> cmd_vel published): {percentiles(logged)}")
-    print(f"  wire (scan published -> Twist received):   {percentiles(round_trips)}")
-
-
-def closed_loop(workdir: Path) -> None:
-    import rclpy
     from nav_msgs.msg import Odometry
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import LaserScan
 
     at_goal = Simulator(World.generate(seed=0), seed=0).at_goal
-    hz = "5.0"
-    steps = (f"{p}:={hz}" for p in ("clock_rate_hz", "scan_rate_hz", "imu_rate_hz", "odom_rate_hz"))
+    rates = ("clock_rate_hz", "scan_rate_hz", "imu_rate_hz", "odom_rate_hz")
     t0 = time.monotonic()
-    sim = start("sim_node", workdir / "sim.log", "lockstep:=true", *steps)
+    sim = start(
+        "sim_node", workdir / "sim.log", "lockstep:=true", *(f"{r}:={STEP_HZ}" for r in rates)
+    )
+    log = workdir / "nav.log"
     nav = start(
-        "node", workdir / "loop.log", "controller:=vfh", "use_sim_time:=true", f"rate_hz:={hz}"
+        "node", log, f"controller:={controller}", "use_sim_time:=true", f"rate_hz:={STEP_HZ}"
     )
     rclpy.init()
     probe = rclpy.create_node("bench_referee")
+    deep = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)
+    scans: list[int] = []
+    cmds: list[tuple[int, float]] = []
     last: list = [None]
+    probe.create_subscription(
+        LaserScan, "scan", lambda m, i: scans.append(i["source_timestamp"]), deep
+    )
+    probe.create_subscription(
+        Twist, "cmd_vel", lambda m, i: cmds.append((i["source_timestamp"], m.linear.x)), deep
+    )
 
     def on_odom(msg) -> None:
         last[0] = msg
@@ -180,25 +104,43 @@ def closed_loop(workdir: Path) -> None:
         stop(nav)
         stop(sim)
     stamp = last[0].header.stamp
-    print(
-        f"closed loop, VFH, default arena (lockstep): goal end after "
-        f"{stamp.sec + stamp.nanosec * 1e-9:.1f} s simulated in {wall:.1f} s wall time "
-        "(starting both processes included)"
-    )
+    scan_times = np.array(sorted(scans))
+    wire = []
+    for (_, before), (sent, after) in itertools.pairwise(cmds):
+        if before == 0.0 and after != 0.0:  # a decision: the Twist after a stop
+            k = np.searchsorted(scan_times, sent) - 1  # the scan it answered
+            if k >= 0:
+                wire.append((sent - scan_times[k]) * 1e-6)
+    node = [float(m) for m in LATENCY.findall(log.read_text())]
+    return node, wire, stamp.sec + stamp.nanosec * 1e-9, wall
+
+
+def summary(values: list[float]) -> str:
+    a = np.array(values)
+    return f"median {np.median(a):.3f} ms, p99 {np.percentile(a, 99):.3f} ms (n={len(a)})"
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--decisions", type=int, default=500)
+    parser.add_argument("--runs", type=int, default=2)
     parser.add_argument("--controller", default="vfh")
-    parser.add_argument("--no-closed-loop", action="store_true")
     args = parser.parse_args()
     os.environ.setdefault("ROS_DOMAIN_ID", str(random.SystemRandom().randint(1, 100)))
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    node_ms: list[float] = []
+    wire_ms: list[float] = []
     with tempfile.TemporaryDirectory() as tmp:
-        latency(args.controller, args.decisions, Path(tmp))
-        if not args.no_closed_loop:
-            closed_loop(Path(tmp))
+        for i in range(args.runs):
+            node, wire, sim_s, wall_s = run(args.controller, Path(tmp))
+            node_ms += node
+            wire_ms += wire
+            print(
+                f"run {i + 1}: goal end after {sim_s:.1f} s simulated in {wall_s:.1f} s "
+                f"wall time (starting both processes included), {len(node)} decisions"
+            )
+    print(f"controller {args.controller}, decision latency over {args.runs} runs:")
+    print(f"  node (scan received -> cmd_vel published):  {summary(node_ms)}")
+    print(f"  wire (scan published -> cmd_vel published): {summary(wire_ms)}")
 
 
 if __name__ == "__main__":

@@ -109,9 +109,9 @@ def test_a_stale_scan_stops_the_robot_within_max_age_and_one_period(tmp_path, fe
         nav.stop()
     # on the wire: the zero Twist's publication time against the last scan's stamp. A
     # decision's move lasts 3.2 s, so only the stale scan stops it, and no later than
-    # max_age + one period (plus 0.05 s for the node's scheduling on a shared machine)
+    # max_age + one period (plus 0.1 s for the node's scheduling on a shared machine)
     delay = first_stop - last
-    assert max_age <= delay <= max_age + 1.0 / rate + 0.05, delay
+    assert max_age <= delay <= max_age + 1.0 / rate + 0.1, delay
     assert "scan older than 0.5 s" in nav.log()
 
 

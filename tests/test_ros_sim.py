@@ -108,6 +108,42 @@ def test_decision_twists_end_where_simulator_step_ends_and_sensors_match_the_pos
     assert not any(m.data for _, m in driver.bumper)
 
 
+def test_in_lockstep_decision_twists_end_exactly_where_simulator_step_ends(
+    tmp_path, driver, default_world
+):
+    """A controller that answers every step and scan (as lockstep asks) with a plan of
+    decisions, each held for its period: the moves are Simulator.step's, to rounding."""
+    robot, decisions = RobotConfig(), (Decision.LEFT, Decision.STRAIGHT, Decision.RIGHT)
+    plan: list[tuple[float, float, float, float]] = []  # start, end, linear, angular
+
+    def answer(t_s: float) -> None:
+        now = [(v, w) for start, end, v, w in plan if start - 1e-9 <= t_s < end - 1e-9]
+        driver.twist(*(now[0] if now else (0.0, 0.0)))
+
+    node = driver.probe.node
+    node.create_subscription(Clock, "/clock", lambda m: answer(_seconds(m.clock)), sensor_qos())
+    node.create_subscription(LaserScan, "scan", lambda m: answer(_seconds(m.header.stamp)), 10)
+    params = {"lockstep": True, "clock_rate_hz": 10.0, "odom_rate_hz": 10.0}
+    with NodeProcess("sim_node", tmp_path / "sim.log", **params) as sim:
+        driver.wait_for_data(sim)
+        t = round(_seconds(driver.clock[-1][1].clock), 1) + 1.0
+        for decision in decisions:
+            plan.append((t, t + robot.decision_period_s, *robot.velocity(decision)))
+            t += robot.decision_period_s + 0.5
+        done = lambda: _seconds(driver.odom[-1][1].header.stamp) >= t  # noqa: E731
+        assert driver.probe.spin_until(done, 60.0), sim.log()
+        sim.stop()
+    ref = Simulator(default_world, seed=0)
+    for decision in decisions:
+        ref.step(decision)
+    x, y, yaw = odom_pose(driver.odom[-1][1])
+    assert (x, y, yaw) == pytest.approx(ref.pose.as_array().tolist(), abs=1e-9)
+
+
+def _seconds(stamp) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
 def test_the_bumper_stops_the_robot_at_the_wall_and_says_so(tmp_path, driver, make_world):
     world = make_world()
     world_file = tmp_path / "world.json"

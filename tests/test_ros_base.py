@@ -84,3 +84,14 @@ def test_a_non_finite_command_is_refused(empty_world):
     base, _ = _pair(empty_world)
     with pytest.raises(ValueError, match="not finite"):
         base.command(math.nan, 0.0, 0.0)
+
+
+def test_a_command_sent_before_now_is_replayed_from_when_it_was_sent(empty_world):
+    base, _ = _pair(empty_world, Pose(10.0, 10.0, math.pi / 2))
+    base.cmd_timeout_s = 5.0
+    base.command(0.5, 0.0, 0.0)
+    base.advance(1.0)  # the simulation ran on while a stop sent at 0.8 s waited
+    base.command(0.0, 0.0, 0.8)
+    assert base.state.time_s == 1.0 and base.state.pose.y == pytest.approx(10.4)
+    base.command(0.5, 0.0, 0.5)  # sent before the previous command: from that one on
+    assert base.advance(1.2).pose.y == pytest.approx(10.6)

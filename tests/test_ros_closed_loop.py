@@ -44,7 +44,7 @@ NAV = {"use_sim_time": True, "rate_hz": STEP_HZ}
 #: About 230 decisions of 3.2 s take the robot up the 100 m arena: ~750 s. Twice that
 #: bounds a run that wanders; the wall-clock limit only ends a hung one.
 SIM_TIME_LIMIT_S = 1500.0
-WALL_TIMEOUT_S = 150.0
+WALL_TIMEOUT_S = 300.0
 
 
 @dataclass

@@ -11,6 +11,7 @@ from rosgraph import NodeProcess, Probe, odom_pose, require_ros
 
 from selfnav import Decision, Pose, RobotConfig, Simulator
 from selfnav.frames import wrap_rad, yaw_to_bearing_deg
+from selfnav.kinematics import Move, advance
 from selfnav.lidar import Lidar
 from selfnav.ros.graph import sensor_qos
 from selfnav.ros.heading import imu_bearing_deg
@@ -48,17 +49,21 @@ class Driver:
         msg.linear.x, msg.angular.z = float(linear), float(angular)
         self.cmd.publish(msg)
 
-    def hold(self, linear: float, angular: float, duration_s: float) -> None:
+    def hold(self, linear: float, angular: float, duration_s: float) -> float:
         """Drive (linear, angular) for ``duration_s``, then stop; the sim runs at real time
-        (factor 1, on the same monotonic clock), so wall time is simulated time."""
+        (factor 1), so wall time is simulated time. Returns the duration as published:
+        from the first Twist to the stop, by the system clock that DDS stamps them with."""
         start = time.monotonic()
         end, again = start + duration_s, start
+        first_ns = time.time_ns()
         while (now := time.monotonic()) < end:
             if now >= again:  # repeated well within the sim's cmd_vel timeout
                 self.twist(linear, angular)
                 again += 0.1
             time.sleep(max(0.0, min(end, again) - time.monotonic()))
+        stop_ns = time.time_ns()
         self.twist(0.0, 0.0)
+        return (stop_ns - first_ns) * 1e-9
 
     def settled_pose(self) -> tuple[float, float, float]:
         """The pose once odometry reports the robot standing still."""
@@ -75,7 +80,7 @@ def driver():
     d.probe.close()
 
 
-def test_decision_twists_end_where_simulator_step_ends_and_sensors_match_the_pose(
+def test_published_twists_are_integrated_exactly_and_sensors_match_the_pose(
     tmp_path, driver, default_world
 ):
     params = {"scan_layout": "urg", "real_time_factor": 1.0, "odom_rate_hz": 50.0}
@@ -96,12 +101,17 @@ def test_decision_twists_end_where_simulator_step_ends_and_sensors_match_the_pos
         bearing = imu_bearing_deg(driver.imu[-1][1])
         assert bearing == pytest.approx(float(yaw_to_bearing_deg(yaw)), abs=1e-6)
 
+        # the arcs of what was published, however well this process kept time; in
+        # lockstep (below) the same Twists end exactly where Simulator.step ends
+        expected = ref.pose
         for decision in (Decision.LEFT, Decision.STRAIGHT, Decision.RIGHT):
-            driver.hold(*robot.velocity(decision), robot.decision_period_s)
-            ref.step(decision)
+            v, w = robot.velocity(decision)
+            held = driver.hold(v, w, robot.decision_period_s)
+            assert abs(held - robot.decision_period_s) < 0.1  # the probe kept time roughly
+            expected = advance(expected, Move(v * held, w * held))
             x, y, yaw = driver.settled_pose()
-            assert math.dist((x, y), (ref.pose.x, ref.pose.y)) <= 0.01, decision
-            assert abs(math.degrees(wrap_rad(yaw - ref.pose.yaw))) <= 0.5, decision
+            assert math.dist((x, y), (expected.x, expected.y)) <= 1e-4, decision
+            assert abs(math.degrees(wrap_rad(yaw - expected.yaw))) <= 0.01, decision
         clock, odom = driver.clock[-1][1].clock, driver.odom[-1][1].header.stamp
         assert abs((clock.sec - odom.sec) + (clock.nanosec - odom.nanosec) * 1e-9) < 0.5
         sim.stop()

@@ -70,6 +70,7 @@ class VelocityBase:
         self._in_contact = False
         self._contacts = 0
         self._distance = 0.0
+        self._last_command = self._saved()
 
     @property
     def state(self) -> BaseState:
@@ -85,14 +86,48 @@ class VelocityBase:
         )
 
     def command(self, linear: float, angular: float, time_s: float) -> None:
-        """A ``cmd_vel`` arriving at ``time_s``: drive it from then on (until the timeout)."""
+        """A ``cmd_vel`` sent at ``time_s``: drive it from then on (until the timeout).
+
+        A command sent before now (it waited in a queue while the simulation ran on)
+        is replayed from its time, so the simulator's own delays do not bend the path;
+        never from before the previous command.
+        """
         if not (math.isfinite(linear) and math.isfinite(angular)):
             raise ValueError(f"cmd_vel ({linear}, {angular}) is not finite")
-        time_s = max(time_s, self._time)  # a late message takes effect now
+        now = self._time
+        time_s = max(time_s, self._last_command[0])
+        if time_s < now:
+            self._restore(self._last_command)
         self.advance(time_s)
         self._linear, self._angular = float(linear), float(angular)
         stop = linear == 0.0 and angular == 0.0
         self._command_until = -math.inf if stop else time_s + self.cmd_timeout_s
+        self._last_command = self._saved()
+        self.advance(now)
+
+    def _saved(self) -> tuple:
+        return (
+            self._time,
+            self._pose,
+            self._linear,
+            self._angular,
+            self._command_until,
+            self._in_contact,
+            self._contacts,
+            self._distance,
+        )
+
+    def _restore(self, saved: tuple) -> None:
+        (
+            self._time,
+            self._pose,
+            self._linear,
+            self._angular,
+            self._command_until,
+            self._in_contact,
+            self._contacts,
+            self._distance,
+        ) = saved
 
     def advance(self, time_s: float) -> BaseState:
         """Drive until ``time_s``: the held command up to its timeout, then stand still."""

@@ -86,10 +86,14 @@ class SimClock:
 
     def __init__(self, real_time_factor: float) -> None:
         self.factor = real_time_factor
-        self._wall0 = time.monotonic()
+        self._wall0_ns = time.time_ns()
 
     def now(self) -> float:
-        return (time.monotonic() - self._wall0) * self.factor
+        return self.at(time.time_ns())
+
+    def at(self, wall_ns: int) -> float:
+        """The simulated time of a system-clock instant (a message's publication)."""
+        return (wall_ns - self._wall0_ns) * 1e-9 * self.factor
 
 
 class StepClock:
@@ -101,6 +105,10 @@ class StepClock:
 
     def now(self) -> float:
         return self.now_ns * 1e-9
+
+    def at(self, wall_ns: int) -> float:
+        """Time stands still between steps: whenever a message was sent, it is now."""
+        return self.now()
 
     def step(self) -> None:
         self.now_ns += self.step_ns
@@ -204,14 +212,18 @@ def make_node() -> Any:
                 )
             return state
 
-        def _cmd_vel(self, msg: Any) -> None:
+        def _cmd_vel(self, msg: Any, info: Any) -> None:
+            # from when it was sent (DDS's source timestamp): the simulator's own delay in
+            # taking it does not bend the path; at most cmd_timeout_s back (clock skew)
+            now = self.sim_clock.now()
+            sent = self.sim_clock.at(int(info["source_timestamp"]))
+            at = min(now, max(sent, now - self.base.cmd_timeout_s))
             if self.get_logger().is_enabled_for(LoggingSeverity.DEBUG):
                 self.get_logger().debug(
-                    f"cmd_vel ({msg.linear.x:.4f}, {msg.angular.z:.4f}) at "
-                    f"t={self.sim_clock.now():.3f} s"
+                    f"cmd_vel ({msg.linear.x:.4f}, {msg.angular.z:.4f}) sent at t={at:.3f} s"
                 )
             try:
-                self.base.command(msg.linear.x, msg.angular.z, self.sim_clock.now())
+                self.base.command(msg.linear.x, msg.angular.z, at)
             except ValueError as exc:
                 self.base.command(0.0, 0.0, self.sim_clock.now())
                 self.get_logger().warning(f"refused cmd_vel: {exc}; stopping")

@@ -6,8 +6,9 @@ Publishes ``scan`` (sensor_msgs/LaserScan, REP 117, frame ``laser``), ``imu``
 ``odom`` -> ``base_link``; the odom frame is the world frame, drift-free), ``bumper``
 (std_msgs/Bool, true while the bumper is pressed) and ``/clock``; subscribes
 ``cmd_vel`` (geometry_msgs/Twist). Whatever velocities arrive are integrated exactly
-(:class:`selfnav.ros.base.VelocityBase`), a command older than ``cmd_timeout_s``
-stops the robot, and the bumper stops it at the first contact.
+(:class:`selfnav.ros.base.VelocityBase`), each from its publication time; a command
+older than ``cmd_timeout_s`` stops the robot, and the bumper stops it at the first
+contact. ``lockstep:=true`` steps time only once the controller has answered.
 
 Simulated time runs ``real_time_factor`` times as fast as the wall clock; nodes
 started with ``use_sim_time:=true`` follow it through ``/clock``, so a run can go

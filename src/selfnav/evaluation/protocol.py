@@ -105,9 +105,7 @@ def run_one(
 def _run_job(args: tuple) -> RunResult:
     controller, options, world_dict, seed, decisions, goal, start, realism = args
     world = World.from_dict(world_dict)
-    return run_one(
-        controller, options, world, seed, decisions, goal, start=start, realism=realism
-    )
+    return run_one(controller, options, world, seed, decisions, goal, start=start, realism=realism)
 
 
 @dataclass

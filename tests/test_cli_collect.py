@@ -78,7 +78,7 @@ def test_collect_errors_are_one_clear_line(unsupervised, tmp_path, capsys):
     assert "--resume" in capsys.readouterr().err
     # A negative seed.
     assert main(["collect", "--good", "10", "--seed", "-1", "--out", str(tmp_path / "x")]) == 2
-    assert "seed must be in 0.." in capsys.readouterr().err
+    assert "seed must be >= 0" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize(

@@ -475,7 +475,7 @@ def test_write_failure_is_clear_and_keeps_earlier_shards(tmp_path, default_world
         ({"good": -5}, "good must be"),
         ({"mode": "greedy"}, "unknown mode 'greedy'"),
         ({"chunk_good": 0}, "chunk_good"),
-        ({"seed": -1}, "seed must be in 0.."),
+        ({"seed": -1}, "seed must be >= 0"),
         ({"horizon": -1}, "horizon"),
         ({"depth": 0}, "depth"),
     ],

@@ -150,3 +150,14 @@ def test_the_checker_sees_a_wrong_way_import():
     """The rules above can fail: a known upward edge is caught by the same test."""
     assert layer_of("selfnav.sim.world") < layer_of("selfnav.viz.plots")
     assert "selfnav.sim.world" in GRAPH["selfnav.viz.plots"]
+
+
+@pytest.mark.parametrize("old", ["world", "simulator", "lidar"])
+def test_old_import_paths_still_work_and_say_where_the_module_went(old):
+    import importlib
+    import sys
+
+    sys.modules.pop(f"selfnav.{old}", None)
+    with pytest.warns(DeprecationWarning, match=f"selfnav.sim.{old}"):
+        alias = importlib.import_module(f"selfnav.{old}")
+    assert alias is importlib.import_module(f"selfnav.sim.{old}")

@@ -11,11 +11,10 @@ from rosgraph import NodeProcess, Probe, odom_pose, require_ros
 
 from selfnav import Decision, Pose, RobotConfig, Simulator
 from selfnav.frames import wrap_rad, yaw_to_bearing_deg
-from selfnav.sim.kinematics import Move, advance
-from selfnav.sim.lidar import Lidar
 from selfnav.ros.graph import sensor_qos
 from selfnav.ros.heading import imu_bearing_deg
 from selfnav.ros.laserscan import URG_LAYOUT, scan_geometry
+from selfnav.sim.kinematics import Move, advance
 from selfnav.sim.lidar import Lidar
 
 require_ros()

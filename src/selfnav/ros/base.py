@@ -15,11 +15,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from selfnav import Move, Pose, Simulator
 from selfnav.collision import sweep_many
 from selfnav.compass import read_bearing_deg
-from selfnav.frames import Pose, wrap_rad
-from selfnav.kinematics import Move, advance
-from selfnav.simulator import Simulator
+from selfnav.frames import wrap_rad
+from selfnav.kinematics import advance
 
 #: How far a pressed bumper may move before the swept test takes over, metres.
 AWAY_M = 1e-4

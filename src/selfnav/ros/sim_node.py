@@ -27,16 +27,13 @@ from typing import Any
 
 import numpy as np
 
-from selfnav.compass import CompassConfig
-from selfnav.frames import Pose, bearing_to_yaw
-from selfnav.lidar import LidarConfig
+from selfnav import CompassConfig, LidarConfig, Pose, Simulator, World
+from selfnav.frames import bearing_to_yaw
 from selfnav.ros.base import BaseState, VelocityBase
 from selfnav.ros.graph import INSTALL_HINT, have_rclpy, run_node, time_msg
 from selfnav.ros.heading import yaw_quaternion
 from selfnav.ros.laserscan import LAYOUTS, ScanLayout
 from selfnav.ros.params import SIM_PARAMS, ParameterError, all_or_none
-from selfnav.simulator import Simulator
-from selfnav.world import World
 
 NODE_NAME = "selfnav_sim"
 #: Frames: the world frame (ENU), the robot, and its lidar (at the robot's centre).

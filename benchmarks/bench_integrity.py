@@ -59,12 +59,9 @@ def _write_plain(table, handle) -> None:
     )
 
 
-def checked_write(directory: Path, table, name: str, stats: dict, manifest) -> object:
+def checked_write(directory: Path, table, name: str, stats: dict, lister) -> None:
     """How ``selfnav collect`` writes a shard now: checksummed, hashed, then listed."""
-    entry = dataset.write_listed_shard(directory, table, name, stats)
-    manifest = dataset.with_shard(manifest, entry)
-    records.write_manifest(directory, manifest)
-    return manifest
+    lister.add(dataset.write_listed_shard(directory, table, name, stats))
 
 
 def bench_collection(world: World, config: CollectConfig, root: Path, repeats: int) -> dict:
@@ -76,17 +73,24 @@ def bench_collection(world: World, config: CollectConfig, root: Path, repeats: i
         manifest = records.Manifest(
             world.world_id, config.mode, config.seed, config.good, config.chunk_good
         )
+        lister = dataset.ShardLister(checked_dir, manifest)
         t_work = t_plain = t_checked = 0.0
         for index in range(len(config.chunk_targets())):
             started = time.perf_counter()
             table, stats = collect_chunk(world, config, index)
             t_work += time.perf_counter() - started
-            started = time.perf_counter()
-            plain_write(plain_dir, table, shard_name(index), stats)
-            t_plain += time.perf_counter() - started
-            started = time.perf_counter()
-            manifest = checked_write(checked_dir, table, shard_name(index), stats, manifest)
-            t_checked += time.perf_counter() - started
+            # Alternate which write goes first, so neither always meets a warmer cache.
+            for which in ("plain", "checked") if index % 2 else ("checked", "plain"):
+                started = time.perf_counter()
+                if which == "plain":
+                    plain_write(plain_dir, table, shard_name(index), stats)
+                    t_plain += time.perf_counter() - started
+                else:
+                    manifest = checked_write(checked_dir, table, shard_name(index), stats, manifest)
+                    t_checked += time.perf_counter() - started
+        started = time.perf_counter()
+        lister.flush()  # the collector's last rewrite, when it stops
+        t_checked += time.perf_counter() - started
         work.append(t_work)
         plain.append(t_plain)
         checked.append(t_checked)

@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import re
 import shutil
+from dataclasses import replace
 
 import pyarrow as pa
 import pyarrow.parquet as pq
@@ -245,3 +246,12 @@ def test_an_edited_manifest_is_refused(job, refused):
     text["seed"] = 7  # claims another job
     path.write_text(json.dumps(text))
     assert "job_hash does not match" in refused("stats", job)
+
+
+def test_a_shard_the_job_wrote_but_did_not_list_yet_is_named_as_such(job, refused):
+    # A kill -9 between a shard's rename and the manifest's next rewrite.
+    manifest = records.read_manifest(job)
+    records.write_manifest(job, replace(manifest, shards=manifest.shards[:-1]))
+    line = refused("stats", job)
+    assert "part-000003.parquet: written by this job but not yet listed" in line
+    assert "collect --resume` lists it" in line

@@ -101,6 +101,9 @@ def test_bad_world_files_are_one_line_naming_the_file(tmp_path, refused, content
     for argv in (
         ["world", "--check", path],
         ["collect", "--good", "5", "--world", path, "--out", tmp_path / "d", "--quiet"],
+        ["evaluate", "greedy", "--world", path, "--out", tmp_path / "e"],
+        ["scan", "--world", path, "--at", "1,1", "--bearing", "0", "--png", tmp_path / "s.png"],
+        ["demo", "--world", path, "--out", tmp_path / "demo"],
     ):
         line = refused(*argv)
         assert str(path) in line and expect in line, line
@@ -131,7 +134,8 @@ def test_a_truncated_run_is_one_line(tmp_path, cli, refused):
     with run.open("rb") as handle, pytest.raises(zipfile.BadZipFile):  # numpy's own error
         np.load(handle)
     assert "cannot read run" in refused("animate", run, "--out", tmp_path / "a.gif")
-    assert not (tmp_path / "a.gif").exists()
+    assert "cannot read run" in refused("bag", "export", run, "--out", tmp_path / "bag")
+    assert not (tmp_path / "a.gif").exists() and not (tmp_path / "bag").exists()
 
 
 def _write_model(tmp_path: Path, **image) -> Path:

@@ -35,7 +35,7 @@ from selfnav.collection.directory import job_manifest, prepare_directory
 from selfnav.collection.progress import CollectProgress
 from selfnav.collection.summary import CollectSummary
 from selfnav.data import records
-from selfnav.data.dataset import ShardEntry, shard_files, with_shard
+from selfnav.data.dataset import ShardEntry, ShardLister, shard_files
 from selfnav.resources import check_disk, check_memory
 from selfnav.sim.kinematics import RobotConfig
 from selfnav.sim.usability import check_usable
@@ -164,12 +164,10 @@ def _run_chunks(
     todo = [i for i in range(len(targets)) if i not in done]
     bar = CollectProgress(config, summary, started) if progress else None
 
-    listed = records.read_manifest(out) or manifest
+    lister = ShardLister(out, records.read_manifest(out) or manifest)
 
     def finished(stats: dict[str, Any], entry: ShardEntry) -> None:
-        nonlocal listed
-        listed = with_shard(listed, entry)
-        records.write_manifest(out, listed)  # only this process writes the manifest
+        lister.add(entry)  # only this process writes the manifest
         summary.add(stats, new=True)
         if bar is not None:
             bar.update(stats)
@@ -185,6 +183,7 @@ def _run_chunks(
         else:
             run_local(out, world, config, robot, todo, workers, finished)
     finally:
+        lister.flush()
         if bar is not None:
             bar.close()
     return summary

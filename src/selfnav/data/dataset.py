@@ -32,6 +32,7 @@ from __future__ import annotations
 import hashlib
 import os
 import re
+import time
 from collections.abc import Iterator, Mapping
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -137,6 +138,39 @@ def with_shard(manifest: records.Manifest, entry: ShardEntry) -> records.Manifes
     kept = [s for s in manifest.shards if s.get("name") != entry.name]
     shards = sorted([*kept, entry.to_dict()], key=lambda s: str(s.get("name")))
     return replace(manifest, shards=shards)
+
+
+class ShardLister:
+    """The one process that owns a job's manifest lists shards as they land.
+
+    Why not rewrite the manifest after every shard: each rewrite is an atomic write
+    with two fsyncs, a few percent of a chunk's time on a busy disk. A shard written
+    but not yet listed is safe (it carries the job's hash, so ``collect --resume``
+    adopts it), so the manifest is rewritten at most every ``every_s`` seconds, and
+    always by :meth:`flush` (the collector calls it when it stops, however it stops).
+    """
+
+    def __init__(
+        self, directory: str | os.PathLike, manifest: records.Manifest, every_s: float = 5.0
+    ) -> None:
+        self.directory = Path(directory)
+        self.manifest = manifest
+        self.every_s = every_s
+        self._written = time.monotonic()
+        self._dirty = False
+
+    def add(self, entry: ShardEntry) -> None:
+        """List ``entry``; the manifest is rewritten if the last rewrite is old enough."""
+        self.manifest = with_shard(self.manifest, entry)
+        self._dirty = True
+        if time.monotonic() - self._written >= self.every_s:
+            self.flush()
+
+    def flush(self) -> None:
+        """Rewrite the manifest now if anything was listed since the last rewrite."""
+        if self._dirty:
+            records.write_manifest(self.directory, self.manifest)
+            self._written, self._dirty = time.monotonic(), False
 
 
 def list_shard(directory: str | os.PathLike, entry: ShardEntry) -> records.Manifest:
@@ -378,11 +412,7 @@ def open_dataset(directory: str | os.PathLike, allow_partial: bool = False) -> D
     listed = {e.name for e in entries}
     for path in on_disk:
         if path.name not in listed:
-            kind = "a folder" if path.is_dir() else "a file"
-            problem(
-                f"{path}: {kind} not listed in {records.MANIFEST_NAME} (from another job, or "
-                "copied in); move it out"
-            )
+            problem(_unlisted(path, manifest))
     kept = []
     for entry in entries:
         path = directory / entry.name
@@ -405,6 +435,25 @@ def open_dataset(directory: str | os.PathLike, allow_partial: bool = False) -> D
     if not dataset.entries:
         raise DatasetError(f"{directory}: no record shards" + (" that verify" if kept else ""))
     return dataset
+
+
+def _unlisted(path: Path, manifest: records.Manifest) -> str:
+    """What to say about a ``*.parquet`` the manifest does not list."""
+    if path.is_file():
+        try:
+            own = records.shard_stats(path).get("job") == manifest.job_hash
+        except records.RecordError:
+            own = False
+        if own:
+            return (
+                f"{path}: written by this job but not yet listed in {records.MANIFEST_NAME} "
+                "(the collection stopped early); `selfnav collect --resume` lists it"
+            )
+    kind = "a folder" if path.is_dir() else "a file"
+    return (
+        f"{path}: {kind} not listed in {records.MANIFEST_NAME} (from another job, or copied "
+        "in); move it out"
+    )
 
 
 def _usable(dataset: Dataset, entry: ShardEntry) -> bool:

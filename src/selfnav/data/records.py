@@ -381,7 +381,9 @@ def read_records(directory: str | os.PathLike, columns: list[str] | None = None)
     """Every record in a directory, shards in name order, rows in the order written.
 
     Every shard is validated first; a damaged one raises :class:`RecordError`
-    naming it (the others stay readable one by one with :func:`read_shard`).
+    naming it (the others stay readable one by one with :func:`read_shard`). This
+    reads whatever shards are there: to read a directory only if it is complete and
+    unchanged, use :func:`selfnav.data.dataset.open_dataset` (every command does).
     """
     tables = [table for _, table in iter_shards(directory, columns)]
     if not tables:

@@ -10,13 +10,13 @@ The result is a directory with ``policy.zip`` (SB3's own format) and ``rl.json``
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from selfnav import atomic
 from selfnav.selftrain.config import TRAIN_WORLD_SEED
 
 RL_FORMAT = "selfnav-rl/1"
@@ -82,5 +82,5 @@ def train_rl(
         "reward": "progress (m along the goal) - 1 per collision + 10 at the goal end",
         "seconds": round(time.perf_counter() - started, 2),
     }
-    (out / "rl.json").write_text(json.dumps(meta, indent=1) + "\n")
+    atomic.write_json(out / "rl.json", meta)
     return meta

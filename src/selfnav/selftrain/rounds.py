@@ -30,7 +30,6 @@ and deterministic).
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import time
 from collections.abc import Callable
@@ -246,15 +245,7 @@ def _check_or_write_config(out: Path, config: SelfTrainConfig, resume: bool) -> 
     if out.exists() and any(out.iterdir()):
         raise ValueError(f"{out}: exists and is not a selftrain run; use a new --out")
     out.mkdir(parents=True, exist_ok=True)
-    tmp = out / f".{CONFIG_FILE}.tmp-{os.getpid()}"
-    tmp.write_text(wanted)
-    os.replace(tmp, path)
-
-
-def _write_json(path: Path, data: Any) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(json.dumps(data, indent=1) + "\n")
-    os.replace(tmp, path)
+    atomic.write_text(path, wanted)
 
 
 def selftrain(
@@ -362,21 +353,20 @@ def selftrain(
             "curve": _per_epoch(result.curves),
             "evaluation": evaluation,
         }
-        _write_json(tmp_dir / "round.json", summary)
-        os.replace(tmp_dir, round_dir)
+        atomic.write_json(tmp_dir / "round.json", summary)
+        atomic.publish_directory(tmp_dir, round_dir)
         rounds.append(summary)
         policy = str(round_dir)
     assert policy is not None
     for name in _MODEL_FILES:
-        shutil.copyfile(Path(policy) / name, out / f".{name}.tmp")
-        os.replace(out / f".{name}.tmp", out / name)
+        atomic.write_bytes(out / name, (Path(policy) / name).read_bytes())
     report = {
         "format": SELFTRAIN_FORMAT,
         "config": config.to_dict(),
         "rounds": rounds,
         "final": rounds[-1]["evaluation"],
     }
-    _write_json(out / REPORT_FILE, report)
+    atomic.write_json(out / REPORT_FILE, report)
     timings["total s (this invocation)"] = round(time.perf_counter() - started, 2)
-    _write_json(out / "timings.json", timings)
+    atomic.write_json(out / "timings.json", timings)
     return report

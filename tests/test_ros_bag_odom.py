@@ -4,6 +4,9 @@ import math
 
 import numpy as np
 import pytest
+
+pytest.importorskip("rosbags", reason="the bag extra: pip install selfnav[bag]")
+
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosmsgs import imu, laserscan
 

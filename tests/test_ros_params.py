@@ -81,6 +81,7 @@ def test_the_readme_documents_every_parameter():
 
 
 def test_the_recorder_needs_a_new_bag_directory(tmp_path):
+    pytest.importorskip("rosbags", reason="the bag extra: pip install selfnav[bag]")
     with pytest.raises(ParameterError, match="parameter out must name"):
         record.open_writer("", "mcap")
     with pytest.raises(ParameterError, match="exists already"):

@@ -8,6 +8,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+pytest.importorskip("torch", reason="self-training trains networks: the train extra")
+
 from selfnav import World, load_controller
 from selfnav.cli import main
 from selfnav.collection.branching import BranchingLabeller

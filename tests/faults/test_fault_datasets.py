@@ -4,6 +4,7 @@ it let through."""
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import re
 import shutil
@@ -23,8 +24,10 @@ from selfnav.sim.world import World
 READERS = [
     ("stats",),
     ("export-images", "--image", "2x67", "--out", "{tmp}/png"),
-    ("train", "--image", "2x67", "--profile", "quick", "--out", "{tmp}/model"),
 ]
+# `train` says it needs PyTorch before it reads a byte, so it is a reader here only with it.
+if importlib.util.find_spec("torch") is not None:
+    READERS.append(("train", "--image", "2x67", "--profile", "quick", "--out", "{tmp}/model"))
 
 
 def _readers(data, tmp_path):

@@ -299,6 +299,7 @@ class TestGymnasium:
 
     @pytest.mark.parametrize("name", ["collision_penalty", "goal_bonus"])
     def test_non_finite_rewards_are_refused(self, name):
+        pytest.importorskip("gymnasium")
         from selfnav.envs.arena import ArenaEnv
 
         with pytest.raises(ValueError, match=name):

@@ -86,7 +86,7 @@ def bench_collection(world: World, config: CollectConfig, root: Path, repeats: i
                     plain_write(plain_dir, table, shard_name(index), stats)
                     t_plain += time.perf_counter() - started
                 else:
-                    manifest = checked_write(checked_dir, table, shard_name(index), stats, manifest)
+                    checked_write(checked_dir, table, shard_name(index), stats, lister)
                     t_checked += time.perf_counter() - started
         started = time.perf_counter()
         lister.flush()  # the collector's last rewrite, when it stops

@@ -25,6 +25,19 @@ from selfnav.sim.simulator import Simulator
 AWAY_M = 1e-4
 
 
+#: What a command taken late rolls back before it is replayed from its publication time.
+_REPLAYED_STATE = (
+    "_time",
+    "_pose",
+    "_linear",
+    "_angular",
+    "_command_until",
+    "_in_contact",
+    "_contacts",
+    "_distance",
+)
+
+
 @dataclass(frozen=True)
 class BaseState:
     """What the base reports: its pose, what it is doing, and what it has hit.
@@ -106,28 +119,11 @@ class VelocityBase:
         self.advance(now)
 
     def _saved(self) -> tuple:
-        return (
-            self._time,
-            self._pose,
-            self._linear,
-            self._angular,
-            self._command_until,
-            self._in_contact,
-            self._contacts,
-            self._distance,
-        )
+        return tuple(getattr(self, name) for name in _REPLAYED_STATE)
 
     def _restore(self, saved: tuple) -> None:
-        (
-            self._time,
-            self._pose,
-            self._linear,
-            self._angular,
-            self._command_until,
-            self._in_contact,
-            self._contacts,
-            self._distance,
-        ) = saved
+        for name, value in zip(_REPLAYED_STATE, saved, strict=True):
+            setattr(self, name, value)
 
     def advance(self, time_s: float) -> BaseState:
         """Drive until ``time_s``: the held command up to its timeout, then stand still."""

@@ -11,6 +11,8 @@ import argparse
 from pathlib import Path
 
 from selfnav.cli.args import positive_int
+from selfnav.collection.config import BACKENDS
+from selfnav.selftrain.config import PROFILES, SelfTrainConfig
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -24,12 +26,17 @@ def register(sub: argparse._SubParsersAction) -> None:
         "and selftrain.json, whatever --workers; --resume finishes an interrupted run.",
     )
     p.add_argument("--out", type=Path, required=True, metavar="MODEL", help="model directory")
-    p.add_argument("--profile", choices=("quick", "full"), default="quick", help="(quick)")
+    p.add_argument("--profile", choices=tuple(PROFILES), default="quick", help="(quick)")
     p.add_argument("--rounds", type=positive_int, metavar="K", help="rounds (profile's)")
-    p.add_argument("--horizon", type=positive_int, metavar="H", help="label horizon (5)")
+    p.add_argument(
+        "--horizon",
+        type=positive_int,
+        metavar="H",
+        help=f"label horizon ({SelfTrainConfig.horizon})",
+    )
     p.add_argument("--seed", type=int, default=0, help="seed, >= 0 (0)")
     p.add_argument("--workers", type=positive_int, default=1, metavar="K", help="processes (1)")
-    p.add_argument("--backend", choices=("local", "ray"), default="local", help="(local)")
+    p.add_argument("--backend", choices=BACKENDS, default="local", help="(local)")
     p.add_argument("--worlds", type=positive_int, metavar="N", help="worlds per round")
     p.add_argument("--states", type=positive_int, metavar="N", help="states per world")
     p.add_argument("--epochs", type=positive_int, metavar="N", help="training epochs")

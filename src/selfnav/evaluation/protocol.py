@@ -7,7 +7,7 @@ noise) and, for seeded controllers such as ``random``, the controller; runs are
 independent, so they can go to worker processes and give the same numbers.
 Unseen worlds are the default arena generated with other seeds
 (``UNSEEN_WORLD_SEED + k``), never the training world's, and one world of each
-other layout kind asked for (:data:`selfnav.sim.worldgen.LAYOUTS`, seed
+other layout kind asked for (:data:`selfnav.sim.arena_variants.LAYOUTS`, seed
 ``UNSEEN_WORLD_SEED``). With ``turn_worlds`` every generated world is turned so
 its far end lies along the goal bearing (a quarter turn for 90 degrees).
 

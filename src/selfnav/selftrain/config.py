@@ -34,7 +34,7 @@ class SelfTrainConfig:
         worlds_per_round: generated worlds per round (one chunk each), layout kinds
             in turn from ``layouts``.
         states_per_world: decisions driven (and labelled) in each.
-        layouts: world kinds trained on (:data:`selfnav.sim.worldgen.LAYOUTS`).
+        layouts: world kinds trained on (:data:`selfnav.sim.arena_variants.LAYOUTS`).
         epsilon: share of random moves while the network drives.
         random_episode: moves per random-walk episode in round 0 (from random poses).
         policy_starts: ``zones`` or ``anywhere``: where a driven robot starts again.

@@ -38,6 +38,9 @@ SIM = {
     "scan_rate_hz": STEP_HZ,
     "imu_rate_hz": STEP_HZ,
     "odom_rate_hz": STEP_HZ,
+    # A loaded machine can keep the navigator past the default 1 s; the simulator would
+    # then step on without it and apply the late answer a step later.
+    "lockstep_timeout_s": 20.0,
 }
 #: The navigator ticks once a simulated step, so it answers every step.
 NAV = {"use_sim_time": True, "rate_hz": STEP_HZ}
@@ -140,15 +143,12 @@ def test_vfh_drives_the_simulated_robot_to_the_goal_end_and_the_bag_becomes_reco
     assert selfnav_main(["bag", "import", str(bag), "--out", str(data)]) == 0
     records = read_records(data)
     assert set(records.column("source").to_pylist()) == {"human"}
-    # One record per decision from the start zone to the goal end: it starts where
-    # Simulator.step's run starts, and the run of 100 m takes at least 100 / 0.45 moves.
-    # (Lockstep usually makes the very decisions Simulator.step makes; under heavy load
-    # one run in CI diverged at decision 67, so the sequence itself is not asserted.)
-    _, where = _simulated_run(default_world, "vfh")
+    # the graph made the very decisions Simulator.step makes, at the same poses: one
+    # record each, from the start zone to the goal end
+    decisions, where = _simulated_run(default_world, "vfh")
+    assert records.column("decision").to_pylist() == decisions
     xy = np.column_stack([records.column("x").to_numpy(), records.column("y").to_numpy()])
-    np.testing.assert_allclose(xy[0], where[0], atol=1e-6)
-    assert len(records) >= 100 / 0.45
-    assert np.all(np.diff(xy[:, 1])[:10] > 0), "the first moves head north from the start"
+    np.testing.assert_allclose(xy, where, atol=1e-6)
 
 
 @pytest.fixture(scope="module")

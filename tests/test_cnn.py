@@ -17,7 +17,7 @@ from selfnav.data.training_sets import build_training_set
 from selfnav.model import ModelError, ModelSpec, NumpyCNN, load_model, save_model
 from selfnav.model.store import META_FILE, WEIGHTS_FILE
 from selfnav.model.torch_net import SelfNavCNN
-from selfnav.model.training import TrainConfig, profile, train, train_and_save
+from selfnav.model.training import TrainConfig, profile, train, train_and_save, train_group
 
 TINY = TrainConfig(learning_rate=1e-2, epochs=2, batch_size=32, threads=1, seed=0)
 
@@ -61,6 +61,34 @@ def test_same_seed_same_weights_other_seed_other_weights(sets):
     ).tensors
     assert all(np.array_equal(a[k], b[k]) for k in a)
     assert not all(np.array_equal(a[k], c[k]) for k in a)
+
+
+@pytest.mark.parametrize("rows", [1, 2])
+def test_a_group_trains_each_network_as_alone_bit_for_bit(records, rows):
+    # Three sets of one size (other draws), three seeds: the sweep's shape in miniature.
+    datas = [build_training_set(records, rows=rows, per_decision=160, seed=s) for s in (1, 2, 3)]
+    configs = [TrainConfig(learning_rate=1e-2, epochs=2, batch_size=32, seed=s) for s in (0, 4, 7)]
+    spec = ModelSpec(rows=rows)
+    grouped = train_group(datas, spec, configs)
+    for data, config, got in zip(datas, configs, grouped, strict=True):
+        alone = train(data, spec, config)
+        assert alone.tensors.keys() == got.tensors.keys()
+        assert all(np.array_equal(alone.tensors[k], got.tensors[k]) for k in alone.tensors)
+        assert alone.curves == got.curves
+        assert got.summary["group_size"] == 3
+        assert got.summary["final_val_accuracy"] == alone.summary["final_val_accuracy"]
+    assert not np.array_equal(grouped[0].tensors["fc.weight"], grouped[1].tensors["fc.weight"])
+
+
+def test_a_group_refuses_networks_that_cannot_step_together(sets, records):
+    spec = ModelSpec(rows=2)
+    with pytest.raises(ValueError, match="every training setting but seed"):
+        train_group([sets[2], sets[2]], spec, [TINY, TrainConfig(epochs=3, batch_size=32)])
+    smaller = build_training_set(records, rows=2, per_decision=100, seed=1)
+    with pytest.raises(ValueError, match="sets of one size"):
+        train_group([sets[2], smaller], spec, [TINY, TINY])
+    with pytest.raises(ValueError, match="one config"):
+        train_group([sets[2]], spec, [TINY, TINY])
 
 
 @pytest.mark.parametrize("rows", [1, 2])

@@ -46,8 +46,11 @@ class SelfNavCNN(nn.Module):
         """The network after the input-mean subtraction (training centres once)."""
         # Channels-last is some 20 % faster for these tiny maps on CPU; same numbers.
         x = centred.unsqueeze(1).contiguous(memory_format=torch.channels_last)
-        x = self.pool1(torch.relu(self.bn1(self.conv1(x))))
-        x = self.pool2(torch.relu(self.bn2(self.conv2(x))))
+        # Max pool before ReLU: the same values and gradients as ReLU first (both are
+        # monotonic, and a pool window at or below zero passes no gradient either way),
+        # on a half or a quarter of the values.
+        x = torch.relu(self.pool1(self.bn1(self.conv1(x))))
+        x = torch.relu(self.pool2(self.bn2(self.conv2(x))))
         x = torch.relu(self.bn3(self.conv3(x)))
         return self.fc(x.flatten(1))
 

@@ -20,6 +20,7 @@ weights. PyTorch is imported only when training runs.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import math
 import time
@@ -151,16 +152,17 @@ class _Objective:
         progress = (huber * mask).sum() / mask.sum().clamp(min=1.0)
         return safety + self.config.progress_weight * progress
 
-    def correct(self, out, y) -> int:
+    def correct(self, out, y):
+        """How many of the batch the network gets right, a 0-d tensor (no conversion)."""
         if not self.multilabel:
-            return int((out.argmax(1) == y).sum())
+            return (out.argmax(1) == y).sum()
         torch = self._torch
         candidate = out[:, :3] > 0
         score = torch.where(candidate, out[:, 3:], torch.full_like(out[:, 3:], -1e9))
         pick = torch.where(candidate.any(1), score.argmax(1), out[:, :3].argmax(1))[:, None]
         safe = y[:, :3].gather(1, pick)[:, 0] > 0.5
         good = y[:, 3:6].gather(1, pick)[:, 0] >= -self.config.tie_m
-        return int((safe & good).sum())
+        return (safe & good).sum()
 
 
 def train(
@@ -176,129 +178,264 @@ def train(
     :class:`LabelledSet` for a multi-label one (``spec.heads``). ``init``: start
     from these tensors (a model's, input mean included) instead of fresh weights.
     """
+    return train_group([data], spec, [config or TrainConfig()], progress, [init])[0]
+
+
+@dataclass
+class _Member:
+    """One network of a group, ready to train: its split, centred images and weights."""
+
+    net: Any  # SelfNavCNN, holding the input mean
+    x_train: Any  # centred float images, torch
+    y_train: Any
+    x_val: Any
+    y_val: Any
+    generator: Any  # torch.Generator for the per-epoch shuffles
+
+
+def _member(
+    data: TrainingSet | LabelledSet,
+    spec: ModelSpec,
+    config: TrainConfig,
+    objective: _Objective,
+    init: dict[str, np.ndarray] | None,
+) -> _Member:
+    """Split, centre and initialise one network exactly as training it alone does."""
     import torch
-    from tqdm.auto import tqdm
 
     from selfnav.model.torch_net import SelfNavCNN
 
-    config = config or TrainConfig()
     if data.images.shape[1:] != (spec.rows, spec.width):
         raise ValueError(
             f"training images have shape {data.images.shape[1:]}, "
             f"but the model is {spec.image_type}"
         )
-    objective = _Objective(spec, config)
     n = len(data)
     n_val = int(round(n * config.validation_fraction))
     if n - n_val < config.batch_size:
         raise ValueError(
             f"{n - n_val} training images is less than one mini-batch of {config.batch_size}"
         )
-    previous_threads = torch.get_num_threads()
-    torch.set_num_threads(config.threads)
-    previous_det = torch.are_deterministic_algorithms_enabled()
-    torch.use_deterministic_algorithms(True)
-    try:
-        torch.manual_seed(config.seed)
-        rng = np.random.default_rng(config.seed)
-        order = rng.permutation(n)
-        val_idx, train_idx = order[:n_val], order[n_val:]
-        images = torch.from_numpy(np.ascontiguousarray(data.images))
-        labels = objective.targets(data)
-        x_train, y_train = images[train_idx], labels[train_idx]
-        x_val, y_val = images[val_idx], labels[val_idx]
-        net = SelfNavCNN(spec).to(memory_format=torch.channels_last)  # type: ignore[call-overload]
-        with torch.no_grad():
-            if init is not None:
-                state = {k: torch.from_numpy(np.asarray(v, np.float32)) for k, v in init.items()}
-                net.load_state_dict(state, strict=False)
-            else:
-                net.input_mean.copy_(x_train.float().mean(dim=0))
-        # Centre once instead of every batch: forward() would do the same subtraction.
-        mean = net.input_mean
-        xc_train = x_train.float() - mean
-        xc_val = x_val.float() - mean
-        opt: torch.optim.Optimizer
-        if config.optimizer == "adam":
-            opt = torch.optim.Adam(
-                net.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay
-            )
+    torch.manual_seed(config.seed)
+    order = np.random.default_rng(config.seed).permutation(n)
+    val_idx, train_idx = order[:n_val], order[n_val:]
+    # One uint8 tensor of the whole set, decoded once; centred once below.
+    images = torch.from_numpy(np.ascontiguousarray(data.images))
+    labels = objective.targets(data)
+    net = SelfNavCNN(spec).to(memory_format=torch.channels_last)  # type: ignore[call-overload]
+    with torch.no_grad():
+        if init is not None:
+            state = {k: torch.from_numpy(np.asarray(v, np.float32)) for k, v in init.items()}
+            net.load_state_dict(state, strict=False)
         else:
-            opt = torch.optim.SGD(
-                net.parameters(),
-                lr=config.learning_rate,
-                momentum=config.momentum,
-                weight_decay=config.weight_decay,
-                foreach=True,
-            )
-        loss_fn = objective.loss
-        per_epoch = len(train_idx) // config.batch_size
-        gen = torch.Generator().manual_seed(config.seed)
-        curves: list[dict[str, float | int | None]] = []
+            net.input_mean.copy_(images[train_idx].float().mean(dim=0))
+    # Centre once instead of every batch: forward() would do the same subtraction.
+    mean = net.input_mean
+    return _Member(
+        net,
+        images[train_idx].float() - mean,
+        labels[train_idx],
+        images[val_idx].float() - mean,
+        labels[val_idx],
+        torch.Generator().manual_seed(config.seed),
+    )
+
+
+def _check_group(datas: list, configs: list[TrainConfig], inits: list | None) -> None:
+    """A group trains in lockstep: one configuration but the seed, one set size."""
+    if not datas or len(datas) != len(configs) or (inits is not None and len(inits) != len(datas)):
+        raise ValueError(
+            f"a group needs one config (and init) per set, got {len(datas)} sets, "
+            f"{len(configs)} configs"
+        )
+    if len({replace(c, seed=0) for c in configs}) > 1:
+        raise ValueError("networks trained as a group must share every training setting but seed")
+    sizes = sorted({len(d) for d in datas})
+    if len(sizes) > 1:
+        raise ValueError(f"networks trained as a group need sets of one size, got sizes {sizes}")
+
+
+@contextlib.contextmanager
+def _torch_settings(threads: int):
+    """Fixed threads and deterministic kernels while training; restored afterwards.
+
+    ``fill_uninitialized_memory`` (on by default with deterministic algorithms)
+    writes NaN into every new tensor before a kernel overwrites it: it changes
+    no result and cost 13 % of a training step here, so it is off.
+    """
+    import torch
+    import torch.utils.deterministic as det
+
+    previous = (
+        torch.get_num_threads(),
+        torch.are_deterministic_algorithms_enabled(),
+        det.fill_uninitialized_memory,  # type: ignore[attr-defined]
+    )
+    torch.set_num_threads(threads)
+    torch.use_deterministic_algorithms(True)
+    det.fill_uninitialized_memory = False  # type: ignore[attr-defined]
+    try:
+        yield
+    finally:
+        torch.set_num_threads(previous[0])
+        torch.use_deterministic_algorithms(previous[1])
+        det.fill_uninitialized_memory = previous[2]  # type: ignore[attr-defined]
+
+
+def train_group(
+    datas: list[TrainingSet | LabelledSet],
+    spec: ModelSpec,
+    configs: list[TrainConfig],
+    progress: bool = False,
+    inits: list[dict[str, np.ndarray] | None] | None = None,
+) -> list[TrainResult]:
+    """Train one network per set side by side in one process (a sweep), one result each.
+
+    Network ``i`` gets ``datas[i]``, ``configs[i]`` (which may differ only in the
+    seed) and ``inits[i]``, and the split, initial weights, shuffles and kernels
+    it would get alone: the networks step in lockstep, one backward pass and one
+    optimizer step for all of them, but no operation mixes two networks, so each
+    ends with the weights :func:`train` gives it, bit for bit.
+    """
+    import torch
+    from tqdm.auto import tqdm
+
+    _check_group(datas, configs, inits)
+    config = configs[0]
+    size = len(datas)
+    objective = _Objective(spec, config)
+    with _torch_settings(config.threads):
+        members = [
+            _member(d, spec, c, objective, init)
+            for d, c, init in zip(datas, configs, inits or [None] * size, strict=True)
+        ]
+        params = [p for m in members for p in m.net.parameters()]
+        opt = _optimizer(params, config)
+        n_train, n_val = len(members[0].y_train), len(members[0].y_val)
+        per_epoch = n_train // config.batch_size
+        curves: list[list[dict[str, float | int | None]]] = [[] for _ in members]
         started = time.perf_counter()
         bar = tqdm(
             total=per_epoch * config.epochs,
-            desc="training",
+            desc="training" if size == 1 else f"training {size} networks",
             unit="it",
             disable=not progress,
             mininterval=0.5,
         )
-        iteration = 0
         for epoch in range(1, config.epochs + 1):
-            net.train()
-            perm = torch.randperm(len(train_idx), generator=gen)
+            for m in members:
+                m.net.train()
+            perms = [torch.randperm(n_train, generator=m.generator) for m in members]
+            # Per-iteration figures stay tensors until the epoch ends: no conversion per batch.
+            losses_seen, correct_seen = [], []
             for b in range(per_epoch):
-                idx = perm[b * config.batch_size : (b + 1) * config.batch_size]
-                xb, yb = xc_train[idx], y_train[idx]
-                out = net.forward_centred(xb)
-                loss = loss_fn(out, yb)
+                outs, losses, correct = [], [], []
+                for m, perm in zip(members, perms, strict=True):
+                    idx = perm[b * config.batch_size : (b + 1) * config.batch_size]
+                    out = m.net.forward_centred(m.x_train[idx])
+                    y = m.y_train[idx]
+                    losses.append(objective.loss(out, y))
+                    correct.append(objective.correct(out.detach(), y))
+                    outs.append(out)
+                total = torch.stack(losses)
                 opt.zero_grad(set_to_none=True)
-                loss.backward()
+                total.sum().backward()
                 opt.step()
-                iteration += 1
-                acc = objective.correct(out.detach(), yb) / len(yb)
-                train_loss = float(loss.detach())
-                if not math.isfinite(train_loss):
-                    raise ValueError(
-                        f"training diverged: the loss is {train_loss} at iteration {iteration}; "
-                        f"lower the learning rate ({config.learning_rate:g})"
-                    )
-                curves.append(
-                    {
-                        "iteration": iteration,
-                        "epoch": epoch,
-                        "train_loss": train_loss,
-                        "train_accuracy": acc,
-                        "val_loss": None,
-                        "val_accuracy": None,
-                    }
-                )
+                losses_seen.append(total.detach())
+                correct_seen.append(torch.stack(correct))
                 bar.update(1)
+            _record_epoch(curves, epoch, losses_seen, correct_seen, config, configs)
             if n_val:
-                val_loss, val_acc = _evaluate(net, xc_val, y_val, objective)
-                curves[-1]["val_loss"], curves[-1]["val_accuracy"] = val_loss, val_acc
-                bar.set_postfix(epoch=epoch, val_acc=f"{val_acc:.3f}")
+                for curve, m in zip(curves, members, strict=True):
+                    val_loss, val_acc = _evaluate(m.net, m.x_val, m.y_val, objective)
+                    curve[-1]["val_loss"], curve[-1]["val_accuracy"] = val_loss, val_acc
+                bar.set_postfix(epoch=epoch, val_acc=f"{curves[0][-1]['val_accuracy']:.3f}")
         bar.close()
         elapsed = time.perf_counter() - started
-        net.eval()
-        tensors = net.tensors()
-    finally:
-        torch.set_num_threads(previous_threads)
-        torch.use_deterministic_algorithms(previous_det)
+        tensors = [m.net.eval().tensors() for m in members]
+    return [
+        TrainResult(t, c, _summary(cfg, c, n_train, n_val, per_epoch, elapsed, size))
+        for t, c, cfg in zip(tensors, curves, configs, strict=True)
+    ]
+
+
+def _record_epoch(
+    curves: list[list[dict[str, float | int | None]]],
+    epoch: int,
+    losses: list,
+    correct: list,
+    config: TrainConfig,
+    configs: list[TrainConfig],
+) -> None:
+    """Append one epoch's per-iteration rows to each network's curves; refuse a diverged loss."""
+    import torch
+
+    start = len(curves[0])
+    loss_rows = torch.stack(losses).tolist()
+    correct_rows = torch.stack(correct).tolist()
+    for i, (row_loss, row_correct) in enumerate(zip(loss_rows, correct_rows, strict=True)):
+        iteration = start + i + 1
+        for g, (loss, right) in enumerate(zip(row_loss, row_correct, strict=True)):
+            if not math.isfinite(loss):
+                which = "" if len(curves) == 1 else f" of network {g} (seed {configs[g].seed})"
+                raise ValueError(
+                    f"training diverged: the loss{which} is {loss} at iteration "
+                    f"{iteration}; lower the learning rate ({config.learning_rate:g})"
+                )
+            curves[g].append(
+                {
+                    "iteration": iteration,
+                    "epoch": epoch,
+                    "train_loss": loss,
+                    "train_accuracy": right / config.batch_size,
+                    "val_loss": None,
+                    "val_accuracy": None,
+                }
+            )
+
+
+def _optimizer(params: list, config: TrainConfig):
+    """One optimizer over every network's parameters: its updates are per element."""
+    import torch
+
+    if config.optimizer == "adam":
+        return torch.optim.Adam(params, lr=config.learning_rate, weight_decay=config.weight_decay)
+    return torch.optim.SGD(
+        params,
+        lr=config.learning_rate,
+        momentum=config.momentum,
+        weight_decay=config.weight_decay,
+        foreach=True,
+    )
+
+
+def _summary(
+    config: TrainConfig,
+    curves: list[dict],
+    n_train: int,
+    n_val: int,
+    per_epoch: int,
+    elapsed: float,
+    group: int,
+) -> dict[str, Any]:
     last_val = [c for c in curves if c["val_accuracy"] is not None]
     tail = curves[-per_epoch:]
     summary = {
         "config": asdict(config),
-        "train_images": int(len(train_idx)),
+        "train_images": int(n_train),
         "validation_images": int(n_val),
-        "iterations": iteration,
+        "iterations": len(curves),
         "seconds": round(elapsed, 2),
         "final_train_accuracy": float(np.mean([c["train_accuracy"] for c in tail])),
         "final_train_loss": float(np.mean([c["train_loss"] for c in tail])),
         "final_val_accuracy": last_val[-1]["val_accuracy"] if last_val else None,
         "final_val_loss": last_val[-1]["val_loss"] if last_val else None,
     }
-    return TrainResult(tensors, curves, summary)
+    if group > 1:
+        # ``seconds`` is the whole group's; this is its share per network.
+        summary["group_size"] = group
+        summary["seconds_per_network"] = round(elapsed / group, 2)
+    return summary
 
 
 def _evaluate(net, x, y, objective: _Objective, batch: int = 8192) -> tuple[float, float]:
@@ -310,7 +447,7 @@ def _evaluate(net, x, y, objective: _Objective, batch: int = 8192) -> tuple[floa
         for i in range(0, len(y), batch):
             out = net.forward_centred(x[i : i + batch])
             total_loss += float(objective.loss(out, y[i : i + batch])) * len(out)
-            correct += objective.correct(out, y[i : i + batch])
+            correct += int(objective.correct(out, y[i : i + batch]))
     net.train()
     return total_loss / len(y), correct / len(y)
 

@@ -485,10 +485,21 @@ def train_and_save(
 ) -> Path:
     """Train, then write the model directory: weights, model.json and curves.csv (the
     command line adds curves.png, drawn by :func:`selfnav.viz.plots.plot_curves`)."""
+    config = config or TrainConfig()
+    return save_result(train(data, spec, config, progress), data, spec, out, config, extra_metadata)
+
+
+def save_result(
+    result: TrainResult,
+    data: TrainingSet | LabelledSet,
+    spec: ModelSpec,
+    out: str | Path,
+    config: TrainConfig,
+    extra_metadata: dict[str, Any] | None = None,
+) -> Path:
+    """Write a trained network's model directory: weights, model.json and curves.csv."""
     from selfnav.model.store import save_model
 
-    config = config or TrainConfig()
-    result = train(data, spec, config, progress)
     out = Path(out)
     meta = {
         "seed": config.seed,

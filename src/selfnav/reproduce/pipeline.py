@@ -21,7 +21,7 @@ from selfnav.reproduce.profiles import ReproduceProfile
 from selfnav.reproduce.report import write_report
 from selfnav.reproduce.results import collect_results, write_json
 from selfnav.reproduce.runner import Runner, RunStats
-from selfnav.reproduce.step_kinds import TASKS
+from selfnav.reproduce.step_kinds import BATCHES, TASKS
 
 CACHE_DIR = "cache"
 
@@ -72,6 +72,7 @@ def reproduce(
         context={"workers": workers, "backend": backend, "progress": progress},
         log=out / "steps.log",
         echo=echo,
+        batches=BATCHES,
     )
     stats = runner.run(the_plan.steps())
     results = collect_results(the_plan, runner.cache)

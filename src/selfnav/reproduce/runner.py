@@ -16,6 +16,11 @@ A finished step's ``step.json`` lists every file it wrote (size and SHA-256); a
 step whose files no longer verify (damaged, truncated, edited, deleted) is not
 reused but removed and recomputed, with a ``repaired`` line saying why.
 
+Steps of a kind that has a *batch task* (training) may run several at once in
+one process (:func:`execute_batch`): each still gets its own key, directory and
+``step.json``, and the batch task must give each the output it would get alone,
+so batching is, like ``workers``, a matter of speed that no result depends on.
+
 Every decision is logged, one whole line each (:func:`selfnav.atomic.append_line`),
 to ``steps.log`` beside the cache:
 ``<UTC time> ran|reused|repaired <kind> <key> <seconds> <name> [(why)]``.
@@ -27,6 +32,7 @@ import contextlib
 import fcntl
 import hashlib
 import json
+import math
 import os
 import shutil
 import time
@@ -49,6 +55,16 @@ TMP_PREFIX = ".tmp-"
 #: ``task(config, inputs, out, context) -> summary``: inputs are the finished
 #: output directories of the step's dependencies, in order.
 Task = Callable[[dict[str, Any], list[Path], Path, dict[str, Any]], dict[str, Any]]
+#: ``batch(configs, inputs, outs, context) -> summaries``: several steps of one
+#: kind at once, one entry per step in every list.
+BatchTask = Callable[
+    [list[dict[str, Any]], list[list[Path]], list[Path], dict[str, Any]], list[dict[str, Any]]
+]
+#: A batch task and what decides which steps may share a batch: steps of the kind
+#: whose ``key(config)`` is equal (``None``: this step runs alone).
+Batching = tuple[BatchTask, Callable[[dict[str, Any]], str | None]]
+#: Most steps in one batch (a training batch of 6 paper networks holds ~300 MB).
+BATCH_SIZE = 6
 
 
 @dataclass(eq=False)
@@ -95,7 +111,10 @@ class StepCache:
         return self.root / step.kind / step.key
 
     def temporary(self, step: Step) -> Path:
-        return self.root / step.kind / f"{TMP_PREFIX}{step.key}"
+        return self.temporary_of(step.kind, step.key)
+
+    def temporary_of(self, kind: str, key: str) -> Path:
+        return self.root / kind / f"{TMP_PREFIX}{key}"
 
     def is_done(self, step: Step) -> bool:
         return (self.path(step) / STEP_FILE).is_file()
@@ -154,26 +173,21 @@ def step_files(directory: Path) -> dict[str, list]:
     return out
 
 
-def execute(
-    task: Task, step_dict: dict[str, Any], root: str, inputs: list[str], context: dict
-) -> dict[str, Any]:
-    """Run one step into its temporary directory, then publish it by renaming.
-
-    Module-level (picklable) so worker processes can run it.
-    """
-    cache = StepCache(root)
-    kind, key = step_dict["kind"], step_dict["key"]
-    final = cache.root / kind / key
-    tmp = cache.root / kind / f"{TMP_PREFIX}{key}"
+def _prepare(step_dict: dict[str, Any], root: str) -> Path:
+    """The step's empty (or, resumable, kept) temporary directory."""
+    tmp = StepCache(root).temporary_of(step_dict["kind"], step_dict["key"])
     if tmp.exists() and not step_dict["resumable"]:
         shutil.rmtree(tmp)
     tmp.mkdir(parents=True, exist_ok=True)
-    started = time.perf_counter()
-    summary = task(step_dict["config"], [Path(p) for p in inputs], tmp, context)
-    seconds = time.perf_counter() - started
+    return tmp
+
+
+def _publish(step_dict: dict[str, Any], tmp: Path, summary: dict, seconds: float) -> dict:
+    """Write ``step.json`` (listing every file) and rename the directory into place."""
+    final = tmp.parent / step_dict["key"]
     info = {
-        "kind": kind,
-        "key": key,
+        "kind": step_dict["kind"],
+        "key": step_dict["key"],
         "name": step_dict["name"],
         "config": step_dict["config"],
         "inputs": step_dict["inputs"],
@@ -185,6 +199,42 @@ def execute(
     atomic.write_text(tmp / STEP_FILE, json.dumps(info, indent=1, sort_keys=True) + "\n")
     atomic.publish_directory(tmp, final)
     return info
+
+
+def execute(
+    task: Task, step_dict: dict[str, Any], root: str, inputs: list[str], context: dict
+) -> dict[str, Any]:
+    """Run one step into its temporary directory, then publish it by renaming.
+
+    Module-level (picklable) so worker processes can run it.
+    """
+    tmp = _prepare(step_dict, root)
+    started = time.perf_counter()
+    summary = task(step_dict["config"], [Path(p) for p in inputs], tmp, context)
+    return _publish(step_dict, tmp, summary, time.perf_counter() - started)
+
+
+def execute_batch(
+    batch: BatchTask,
+    step_dicts: list[dict[str, Any]],
+    root: str,
+    inputs: list[list[str]],
+    context: dict,
+) -> list[dict[str, Any]]:
+    """Run several steps of one kind in one call, then publish each as :func:`execute` does.
+
+    Each step's ``seconds`` is its share of the batch's time. Module-level (picklable).
+    """
+    tmps = [_prepare(d, root) for d in step_dicts]
+    started = time.perf_counter()
+    summaries = batch(
+        [d["config"] for d in step_dicts],
+        [[Path(p) for p in ins] for ins in inputs],
+        tmps,
+        context,
+    )
+    share = (time.perf_counter() - started) / len(step_dicts)
+    return [_publish(d, t, s, share) for d, t, s in zip(step_dicts, tmps, summaries, strict=True)]
 
 
 @dataclass
@@ -234,6 +284,7 @@ class Runner:
         context: passed to every task (worker counts, backends: never part of a key).
         log: where to append the one-line log of every step (``root/../steps.log``).
         echo: called with each log line (e.g. ``print``).
+        batches: kinds whose steps may run several in one call (see :data:`Batching`).
     """
 
     def __init__(
@@ -244,8 +295,10 @@ class Runner:
         context: dict[str, Any] | None = None,
         log: str | os.PathLike | None = None,
         echo: Callable[[str], None] | None = None,
+        batches: Mapping[str, Batching] | None = None,
     ) -> None:
         self.cache = StepCache(root)
+        self.batches = dict(batches or {})
         self.tasks = tasks
         self.workers = max(1, int(workers))
         self.context = dict(context or {})
@@ -261,10 +314,10 @@ class Runner:
         if self.echo is not None:
             self.echo(line)
 
-    def _job(self, step: Step) -> tuple:
+    def _step_dict(self, step: Step) -> dict[str, Any]:
         if step.kind not in self.tasks:
             raise ValueError(f"no task for step kind {step.kind!r}")
-        step_dict = {
+        return {
             "kind": step.kind,
             "key": step.key,
             "name": step.name,
@@ -272,8 +325,54 @@ class Runner:
             "inputs": [d.key for d in step.deps],
             "resumable": step.inline,
         }
-        inputs = [str(self.cache.path(d)) for d in step.deps]
-        return (self.tasks[step.kind], step_dict, str(self.cache.root), inputs, self.context)
+
+    def _inputs(self, step: Step) -> list[str]:
+        return [str(self.cache.path(d)) for d in step.deps]
+
+    def _job(self, step: Step) -> tuple:
+        step_dict = self._step_dict(step)
+        return (
+            self.tasks[step.kind],
+            step_dict,
+            str(self.cache.root),
+            self._inputs(step),
+            self.context,
+        )
+
+    def _unit_job(self, unit: list[Step]) -> tuple[Callable, tuple]:
+        """What runs one unit (a step, or a batch of steps): the function and its arguments."""
+        if len(unit) == 1:
+            return execute, self._job(unit[0])
+        batch, _ = self.batches[unit[0].kind]
+        args = (
+            batch,
+            [self._step_dict(s) for s in unit],
+            str(self.cache.root),
+            [self._inputs(s) for s in unit],
+            self.context,
+        )
+        return execute_batch, args
+
+    def _units(self, steps: list[Step]) -> list[list[Step]]:
+        """Steps in runnable units: alone, or batched with steps of the same batch key.
+
+        A kind's batchable steps are split into ``workers`` batches or more (at
+        most :data:`BATCH_SIZE` each), so that batching never idles a worker.
+        """
+        alone: list[list[Step]] = []
+        groups: dict[tuple[str, str], list[Step]] = {}
+        for s in steps:
+            key = self.batches[s.kind][1](s.config) if s.kind in self.batches else None
+            if key is None:
+                alone.append([s])
+            else:
+                groups.setdefault((s.kind, key), []).append(s)
+        units = []
+        for members in groups.values():
+            count = max(self.workers, math.ceil(len(members) / BATCH_SIZE))
+            size = math.ceil(len(members) / count)
+            units.extend(members[i : i + size] for i in range(0, len(members), size))
+        return units + alone
 
     @contextlib.contextmanager
     def _locked(self):
@@ -309,37 +408,45 @@ class Runner:
             for s in [s for s in todo if s.inline]:
                 info = execute(*self._job(s))
                 self._finish(s, info, stats)
-            pooled = [s for s in todo if not s.inline]
-            if self.workers == 1 or len(pooled) <= 1:
-                for s in pooled:
-                    self._finish(s, execute(*self._job(s)), stats)
+            units = self._units([s for s in todo if not s.inline])
+            if self.workers == 1 or len(units) <= 1:
+                for unit in units:
+                    fn, args = self._unit_job(unit)
+                    self._finish_unit(unit, fn(*args), stats)
             else:
-                self._run_pool(pooled, stats)
+                self._run_pool(units, stats)
         stats.seconds = time.perf_counter() - started
         return stats
+
+    def _finish_unit(self, unit: list[Step], result: Any, stats: RunStats) -> None:
+        for step, info in zip(unit, result if len(unit) > 1 else [result], strict=True):
+            self._finish(step, info, stats)
 
     def _finish(self, step: Step, info: dict, stats: RunStats) -> None:
         stats.ran.append(step)
         stats.step_seconds[step.key] = float(info["seconds"])
         self._record("ran", step, float(info["seconds"]))
 
-    def _run_pool(self, steps: list[Step], stats: RunStats) -> None:
-        waiting = list(steps)
-        running: dict[Future, Step] = {}
+    def _run_pool(self, units: list[list[Step]], stats: RunStats) -> None:
+        waiting = list(units)
+        running: dict[Future, list[Step]] = {}
         with process_pool(self.workers, preload=["selfnav.reproduce.step_kinds"]) as pool:
             try:
                 while waiting or running:
-                    ready = [s for s in waiting if all(self.cache.is_done(d) for d in s.deps)]
-                    for s in ready:
-                        waiting.remove(s)
-                        running[pool.submit(execute, *self._job(s))] = s
+                    ready = [
+                        u for u in waiting if all(self.cache.is_done(d) for s in u for d in s.deps)
+                    ]
+                    for unit in ready:
+                        waiting.remove(unit)
+                        fn, args = self._unit_job(unit)
+                        running[pool.submit(fn, *args)] = unit
                     if not running:
-                        names = ", ".join(s.name for s in waiting)
+                        names = ", ".join(s.name for u in waiting for s in u)
                         raise RuntimeError(f"steps whose inputs never finished: {names}")
                     done, _ = wait(running, return_when=FIRST_COMPLETED)
                     for future in done:
-                        step = running.pop(future)
-                        self._finish(step, future.result(), stats)
+                        unit = running.pop(future)
+                        self._finish_unit(unit, future.result(), stats)
             except BaseException:
                 for future in running:
                     future.cancel()

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from selfnav import atomic
-from selfnav.reproduce.runner import Task
+from selfnav.reproduce.runner import Batching, Task
 from selfnav.sim.world import World
 
 MODEL_DIR = "model"
@@ -88,40 +88,47 @@ def _fill_empty_folders(index, quotas: dict[str, int]) -> tuple[dict[str, int], 
     return quotas, moved
 
 
-def train_task(config: dict[str, Any], inputs: list[Path], out: Path, context: dict) -> dict:
-    """Draw the training set from the input records and train one network into ``out/model``."""
-    from selfnav.data.training_sets import build_training_set, folder_quotas, open_records
-    from selfnav.model.spec import ModelSpec
-    from selfnav.model.training import profile, train_and_save
+def _training_set(config: dict[str, Any], index, rows: int):
+    """The training set a train step's configuration draws from opened records."""
+    from selfnav.data.training_sets import build_training_set, folder_quotas
 
-    (records_dir,) = inputs
-    spec = ModelSpec.from_image_type(config["image"], downsampling=config["downsampling"])
-    source = config["source"]
-    index = open_records(records_dir, (source,))
     quotas = folder_quotas(config["kind"], config["bias_percent"], config["per_decision"])
     quotas, moved = _fill_empty_folders(index, quotas)
     data = build_training_set(
         index,
-        rows=spec.rows,
+        rows=rows,
         kind=config["kind"],
         bias_percent=config["bias_percent"],
         per_decision=config["per_decision"],
         seed=config["seed"],
-        sources=(source,),
+        sources=(config["source"],),
         downsampling=config["downsampling"],
         quotas=quotas,
     )
-    del index
-    train_config = profile(config["train_profile"], **config["train_overrides"])
-    model = train_and_save(
+    return data, moved
+
+
+def _spec_and_training(config: dict[str, Any]):
+    from selfnav.model.spec import ModelSpec
+    from selfnav.model.training import profile
+
+    spec = ModelSpec.from_image_type(config["image"], downsampling=config["downsampling"])
+    return spec, profile(config["train_profile"], **config["train_overrides"])
+
+
+def _save_trained(config: dict[str, Any], data, moved: list[str], result, spec, train_config, out):
+    """Write one network's model directory and return its step summary."""
+    from selfnav.model.training import save_result
+
+    model = save_result(
+        result,
         data,
         spec,
         out / MODEL_DIR,
         train_config,
         extra_metadata={"reproduce": {"empty_folders_moved": moved, "name": config["name"]}},
     )
-    meta = json.loads((model / "model.json").read_text())
-    t = meta["training"]
+    t = json.loads((model / "model.json").read_text())["training"]
     return {
         "images": len(data),
         "augmented": int(data.augmented.sum()),
@@ -131,6 +138,62 @@ def train_task(config: dict[str, Any], inputs: list[Path], out: Path, context: d
         "final_val_accuracy": t["final_val_accuracy"],
         "train_seconds": t["seconds"],
     }
+
+
+def train_task(config: dict[str, Any], inputs: list[Path], out: Path, context: dict) -> dict:
+    """Draw the training set from the input records and train one network into ``out/model``."""
+    from selfnav.data.training_sets import open_records
+    from selfnav.model.training import train
+
+    (records_dir,) = inputs
+    spec, train_config = _spec_and_training(config)
+    data, moved = _training_set(config, open_records(records_dir, (config["source"],)), spec.rows)
+    result = train(data, spec, train_config)
+    return _save_trained(config, data, moved, result, spec, train_config, out)
+
+
+def train_batch_key(config: dict[str, Any]) -> str:
+    """Train steps with equal keys step in lockstep (``train_group``): same network shape,
+    set size and training settings; the data, kind, bias and seed may differ."""
+    overrides = {k: v for k, v in config["train_overrides"].items() if k != "seed"}
+    shared = [config[k] for k in ("image", "downsampling", "per_decision", "train_profile")]
+    return json.dumps([*shared, overrides], sort_keys=True)
+
+
+def train_batch_task(
+    configs: list[dict[str, Any]], inputs: list[list[Path]], outs: list[Path], context: dict
+) -> list[dict]:
+    """Several train steps at once: each set drawn as alone (records opened once per
+    directory), the networks trained together by :func:`~selfnav.model.training.train_group`
+    (bit-identical to training each alone), each saved into its own ``out/model``."""
+    from selfnav.data.training_sets import open_records
+    from selfnav.model.training import train_group
+
+    trainings = [_spec_and_training(c) for c in configs]
+    indexes: dict[tuple[Path, str], Any] = {}
+    drawn = []
+    for config, (records_dir,), (spec, _) in zip(configs, inputs, trainings, strict=True):
+        where = (records_dir, config["source"])
+        if where not in indexes:
+            indexes[where] = open_records(records_dir, (config["source"],))
+        drawn.append(_training_set(config, indexes[where], spec.rows))
+    indexes.clear()
+    # Sets of one size step together (the key fixes the size, unless folders ran dry).
+    by_size: dict[int, list[int]] = {}
+    for i, (data, _) in enumerate(drawn):
+        by_size.setdefault(len(data), []).append(i)
+    summaries: dict[int, dict] = {}
+    for members in by_size.values():
+        spec = trainings[members[0]][0]
+        results = train_group(
+            [drawn[i][0] for i in members], spec, [trainings[i][1] for i in members]
+        )
+        for i, result in zip(members, results, strict=True):
+            data, moved = drawn[i]
+            summaries[i] = _save_trained(
+                configs[i], data, moved, result, spec, trainings[i][1], outs[i]
+            )
+    return [summaries[i] for i in range(len(configs))]
 
 
 def evaluate_task(config: dict[str, Any], inputs: list[Path], out: Path, context: dict) -> dict:
@@ -162,3 +225,5 @@ def evaluate_task(config: dict[str, Any], inputs: list[Path], out: Path, context
 
 
 TASKS: dict[str, Task] = {"collect": collect_task, "train": train_task, "evaluate": evaluate_task}
+#: Kinds whose steps may run several in one process (see ``runner.Batching``).
+BATCHES: dict[str, Batching] = {"train": (train_batch_task, train_batch_key)}

@@ -367,7 +367,7 @@ class Runner:
                 alone.append([s])
             else:
                 groups.setdefault((s.kind, key), []).append(s)
-        units = []
+        units: list[list[Step]] = []
         for members in groups.values():
             count = max(self.workers, math.ceil(len(members) / BATCH_SIZE))
             size = math.ceil(len(members) / count)

@@ -214,3 +214,15 @@ def test_inference_needs_no_torch(models):
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() in {"STRAIGHT", "LEFT", "RIGHT"}
+
+
+def test_training_kernels_are_pinned_before_torch_unless_the_user_chose():
+    # What selfnav sets before it imports torch, and a user's own choice left alone.
+    code = (
+        "import os, sys; os.environ['MKL_CBWR'] = 'COMPATIBLE'\n"
+        "import selfnav.model\n"
+        "print('torch' in sys.modules, os.environ['MKL_CBWR'], os.environ['ATEN_CPU_CAPABILITY'],"
+        " os.environ['ONEDNN_MAX_CPU_ISA'])\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "COMPATIBLE", "avx2", "AVX2"]

@@ -1,0 +1,97 @@
+"""Training a sweep (issue 13): each network alone against all of them in one group.
+
+Trains ``--networks`` paper-profile networks (60,000 2x67 images, batch 128,
+one torch thread) on sets of real scans, first one by one with
+:func:`selfnav.model.training.train` (the baseline, in the same process), then
+together with :func:`selfnav.model.training.train_group` in groups of each
+``--group`` size, alternating per repeat so that load changes hit both. Prints
+the median CPU and wall seconds per network and epoch, the amortised cost of a
+20-epoch paper network, and whether the batched weights equal the alone ones
+bit for bit (they must: see :func:`selfnav.model.training.train_group`).
+
+Run::
+
+    python benchmarks/bench_training.py [--networks 6] [--group 6 3] [--epochs 2] [--repeats 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import time
+
+import numpy as np
+from bench_train_eval import realistic_set
+
+from selfnav import World
+from selfnav.model import ModelSpec
+from selfnav.model.training import profile, train, train_group
+
+PAPER_EPOCHS = 20
+
+
+def timed(fn) -> tuple[float, float, object]:
+    wall, cpu = time.perf_counter(), time.process_time()
+    out = fn()
+    return time.process_time() - cpu, time.perf_counter() - wall, out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--networks", type=int, default=6, help="networks in the sweep")
+    parser.add_argument("--group", type=int, nargs="+", default=[6], help="group sizes to time")
+    parser.add_argument("--images", type=int, default=60_000)
+    parser.add_argument("--epochs", type=int, default=2, help="per network (paper: 20)")
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    print(f"load average before: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
+
+    import torch  # noqa: F401  (imported before timing, as a warm process has it)
+
+    world = World.generate(seed=0)
+    sets = [realistic_set(world, args.images, rows=2, seed=s) for s in range(args.networks)]
+    spec = ModelSpec(rows=2)
+    configs = [profile("paper", epochs=args.epochs, seed=s) for s in range(args.networks)]
+    times: dict[str, list[tuple[float, float]]] = {"alone": []}
+    times.update({f"group of {g}": [] for g in args.group})
+    identical = True
+    pairs = list(zip(sets, configs, strict=True))
+    for _ in range(args.repeats):
+        cpu, wall, alone = timed(lambda: [train(d, spec, c) for d, c in pairs])
+        times["alone"].append((cpu, wall))
+        for g in args.group:
+
+            def sweep(g=g):
+                out = []
+                for i in range(0, args.networks, g):
+                    out += train_group(sets[i : i + g], spec, configs[i : i + g])
+                return out
+
+            cpu, wall, grouped = timed(sweep)
+            times[f"group of {g}"].append((cpu, wall))
+            identical &= all(
+                np.array_equal(a.tensors[k], b.tensors[k])
+                for a, b in zip(alone, grouped, strict=True)
+                for k in a.tensors
+            )
+    units = args.networks * args.epochs
+    print(
+        f"{args.networks} networks x {args.images} images x {args.epochs} epochs, "
+        f"medians of {args.repeats}; per network and epoch, and x{PAPER_EPOCHS} epochs:"
+    )
+    base = statistics.median(c for c, _ in times["alone"])
+    for name, runs in times.items():
+        cpu = statistics.median(c for c, _ in runs) / units
+        wall = statistics.median(w for _, w in runs) / units
+        print(
+            f"  {name:<12} {cpu:6.2f} s CPU {wall:6.2f} s wall per epoch; "
+            f"paper network {PAPER_EPOCHS * cpu:6.1f} s CPU ({PAPER_EPOCHS * wall:6.1f} s wall)"
+            f"  x{base / units / cpu:4.2f}"
+        )
+    print(f"batched weights bit-identical to alone: {identical}")
+    print(f"load average after: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
+
+
+if __name__ == "__main__":
+    main()

@@ -21,6 +21,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
             "selfnav._version",
             "selfnav.atomic",
             "selfnav.decision",
+            "selfnav.executors",
             "selfnav.frames",
             "selfnav.pools",
             "selfnav.readings",
@@ -127,8 +128,8 @@ def test_no_module_imports_round_a_loop():
 
 #: Adapters' libraries the core must not import (plots, windows, ROS, Gymnasium, Ray).
 ADAPTER_LIBRARIES = {"matplotlib", "pygame", "rclpy", "gymnasium", "ray"}
-#: The one exception: execution backends may import Ray, lazily, when asked to use it.
-RAY_BACKENDS = {"selfnav.collection.backends"}
+#: The one exception: the execution backends may import Ray, lazily, when asked to use it.
+RAY_BACKENDS = {"selfnav.executors"}
 
 
 def test_the_core_never_imports_matplotlib_pygame_ros_or_gymnasium():

@@ -48,7 +48,16 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="processes for collection, training, evaluation (default: up to 2, the CPUs)",
     )
     p.add_argument(
-        "--backend", choices=BACKENDS, default="local", help="collection backend (local)"
+        "--backend",
+        choices=BACKENDS,
+        default="local",
+        help="where collection, training and evaluation steps run: local processes or Ray "
+        "tasks, the same results (local)",
+    )
+    p.add_argument(
+        "--address",
+        metavar="HOST:PORT",
+        help="Ray cluster to use with --backend ray (default: RAY_ADDRESS, else a local Ray)",
     )
     p.add_argument("--seeds", type=positive_int, metavar="R", help="evaluation seeds per setting")
     p.add_argument(
@@ -82,6 +91,7 @@ def run(args: argparse.Namespace) -> int:
         args.out,
         workers=workers,
         backend=args.backend,
+        address=args.address,
         progress=not args.quiet,
         echo=None if args.quiet else print,
         command=command,

@@ -36,7 +36,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--seed", type=int, default=0, help="seed, >= 0 (0)")
     p.add_argument("--workers", type=positive_int, default=1, metavar="K", help="processes (1)")
-    p.add_argument("--backend", choices=BACKENDS, default="local", help="(local)")
+    p.add_argument(
+        "--backend",
+        choices=BACKENDS,
+        default="local",
+        help="where driving, labelling, training and scoring run: local or Ray tasks (local)",
+    )
+    p.add_argument(
+        "--address",
+        metavar="HOST:PORT",
+        help="Ray cluster to use with --backend ray (default: RAY_ADDRESS, else a local Ray)",
+    )
     p.add_argument("--worlds", type=positive_int, metavar="N", help="worlds per round")
     p.add_argument("--states", type=positive_int, metavar="N", help="states per world")
     p.add_argument("--epochs", type=positive_int, metavar="N", help="training epochs")
@@ -69,6 +79,7 @@ def run(args: argparse.Namespace) -> int:
         config,
         workers=args.workers,
         backend=args.backend,
+        address=args.address,
         resume=args.resume,
         progress=not args.quiet,
     )

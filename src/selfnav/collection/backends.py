@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from concurrent.futures import FIRST_EXCEPTION, wait
+from concurrent.futures import FIRST_EXCEPTION, Future, wait
 from pathlib import Path
 from typing import Any
 
@@ -12,6 +12,7 @@ import pyarrow as pa
 from selfnav.collection.chunks import collect_chunk, write_chunk, write_table
 from selfnav.collection.config import CollectConfig
 from selfnav.data.dataset import ShardEntry
+from selfnav.executors import RayExecutor
 from selfnav.pools import process_pool
 from selfnav.sim.kinematics import RobotConfig
 from selfnav.sim.world import World
@@ -32,34 +33,28 @@ def run_local(
     """Run chunks ``todo`` on ``workers`` local processes; each writes its own shard."""
     with process_pool(workers, preload=["selfnav.collection.chunks"]) as pool:
         pending = {pool.submit(write_chunk, out, world, config, i, robot) for i in todo}
-        try:
-            while pending:
-                complete, pending = wait(pending, return_when=FIRST_EXCEPTION)
-                for future in complete:
-                    finished(*future.result())
-        except BaseException:
-            for future in pending:
-                future.cancel()
-            raise
+        _drain(pending, lambda result: finished(*result))
 
 
-def import_ray() -> Any:
-    """Ray, or a clear error saying how to install it."""
+def _drain(pending: set[Future], done: Callable[[Any], None]) -> None:
+    """Hand each future's result to ``done`` as it lands; on an error cancel the rest."""
     try:
-        import ray
-    except ImportError:
-        raise ValueError(
-            "--backend ray needs Ray: pip install 'selfnav[ray]' (or pip install ray)"
-        ) from None
-    return ray
+        while pending:
+            complete, pending = wait(pending, return_when=FIRST_EXCEPTION)
+            for future in complete:
+                done(future.result())
+    except BaseException:
+        for future in pending:
+            future.cancel()
+        raise
 
 
 def _chunk_from_json(
     world_json: str, config: CollectConfig, index: int, robot: RobotConfig | None
-) -> tuple[pa.Table, dict[str, Any]]:  # pragma: no cover - runs in Ray workers
+) -> tuple[int, pa.Table, dict[str, Any]]:  # pragma: no cover - runs in Ray workers
     # Rebuilt from JSON: arrays Ray hands over are read-only, which compiled kernels
     # would have to be compiled again for.
-    return collect_chunk(World.from_json(world_json), config, index, robot)
+    return (index, *collect_chunk(World.from_json(world_json), config, index, robot))
 
 
 def run_ray(
@@ -73,25 +68,13 @@ def run_ray(
     finished: Finished,
 ) -> None:
     """Run chunks ``todo`` as Ray tasks, at most ``workers`` at a time."""
-    ray = import_ray()
-    started_here = not ray.is_initialized()
-    if started_here:
-        ray.init(address=address, include_dashboard=False, log_to_driver=False)
-    try:
-        remote = ray.remote(_chunk_from_json)
-        world_ref = ray.put(world.to_json())
-        pending: dict[Any, int] = {}
-        queue = list(todo)
+    with RayExecutor(workers, address) as pool:
+        world_ref = pool.put(world.to_json())
+        pending = {pool.submit(_chunk_from_json, world_ref, config, i, robot) for i in todo}
+
         # The driver writes the shards, so workers on other machines need no shared disk.
-        while queue or pending:
-            while queue and len(pending) < workers:
-                index = queue.pop(0)
-                pending[remote.remote(world_ref, config, index, robot)] = index
-            ready, _ = ray.wait(list(pending), num_returns=1)
-            for ref in ready:
-                index = pending.pop(ref)
-                table, stats = ray.get(ref)
-                finished(stats, write_table(out, index, table, stats, config.compression))
-    finally:
-        if started_here:
-            ray.shutdown()
+        def write(result: tuple[int, pa.Table, dict[str, Any]]) -> None:
+            index, table, stats = result
+            finished(stats, write_table(out, index, table, stats, config.compression))
+
+        _drain(pending, write)

@@ -14,9 +14,9 @@ import numpy as np
 
 from selfnav.collection.unsupervised import PaperRules
 from selfnav.controllers.expert import ExpertConfig
+from selfnav.executors import BACKENDS as BACKENDS  # the command lines read it from here
 
 MODES = ("unsupervised", "expert")
-BACKENDS = ("local", "ray")
 #: Good records per chunk (and per shard) unless asked otherwise.
 DEFAULT_CHUNK_GOOD = 10_000
 #: Largest seed or count a record's int64 columns hold.

@@ -28,7 +28,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from selfnav.collection.backends import import_ray, run_local, run_ray
+from selfnav.collection.backends import run_local, run_ray
 from selfnav.collection.chunks import write_chunk
 from selfnav.collection.config import BACKENDS, CollectConfig
 from selfnav.collection.directory import job_manifest, prepare_directory
@@ -36,6 +36,7 @@ from selfnav.collection.progress import CollectProgress
 from selfnav.collection.summary import CollectSummary
 from selfnav.data import records
 from selfnav.data.dataset import ShardEntry, ShardLister, shard_files
+from selfnav.executors import import_ray
 from selfnav.resources import check_disk, check_memory
 from selfnav.sim.kinematics import RobotConfig
 from selfnav.sim.usability import check_usable

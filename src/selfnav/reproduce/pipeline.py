@@ -7,6 +7,7 @@ cache at the end of every run, so it always matches the cache.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import time
 from collections.abc import Callable
@@ -15,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from selfnav import atomic
+from selfnav.executors import BACKENDS, import_ray, ray_connection
 from selfnav.reproduce.figures import write_figures
 from selfnav.reproduce.plan import Plan, plan
 from selfnav.reproduce.profiles import ReproduceProfile
@@ -42,6 +44,7 @@ def reproduce(
     out: str | os.PathLike,
     workers: int = 1,
     backend: str = "local",
+    address: str | None = None,
     progress: bool = False,
     echo: Callable[[str], None] | None = None,
     command: str = "",
@@ -51,14 +54,20 @@ def reproduce(
     Args:
         profile: budgets (see :mod:`selfnav.reproduce.profiles`).
         out: the output directory; reused as the cache on the next run.
-        workers: processes for collection, training and evaluation.
-        backend: collection backend, ``local`` or ``ray``.
+        workers: processes (or concurrent Ray tasks) for collection, training and evaluation.
+        backend: where the steps run: ``local`` processes, or ``ray`` (every step's work
+            as Ray tasks; the same results.json).
+        address: the Ray cluster (``None``: ``RAY_ADDRESS``, else a Ray on this machine).
         progress: progress bars during collection.
         echo: called with a line per step (ran or reused).
         command: the command line, for the report.
     """
-    if backend not in ("local", "ray"):
-        raise ValueError(f"unknown backend {backend!r}: expected local or ray")
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}: expected one of {', '.join(BACKENDS)}")
+    if address is not None and backend != "ray":
+        raise ValueError(f"a Ray address ({address}) needs backend ray, got {backend!r}")
+    if backend == "ray":
+        import_ray()  # before anything is written
     if isinstance(workers, bool) or not isinstance(workers, int) or workers <= 0:
         raise ValueError(f"workers must be a whole number > 0, got {workers!r}")
     started = time.perf_counter()
@@ -69,11 +78,15 @@ def reproduce(
         out / CACHE_DIR,
         TASKS,
         workers=workers,
-        context={"workers": workers, "backend": backend, "progress": progress},
+        context={"workers": workers, "backend": backend, "address": address, "progress": progress},
         log=out / "steps.log",
         echo=echo,
+        backend=backend,
+        address=address,
     )
-    stats = runner.run(the_plan.steps())
+    # One Ray connection serves every step (collection's chunks too).
+    with ray_connection(address) if backend == "ray" else contextlib.nullcontext():
+        stats = runner.run(the_plan.steps())
     results = collect_results(the_plan, runner.cache)
     files: dict[str, Path] = {"results": write_json(results, out / "results.json")}
     files.update(write_figures(the_plan, runner.cache, results, out))

@@ -29,16 +29,23 @@ import hashlib
 import json
 import os
 import shutil
+import tempfile
 import time
 from collections.abc import Callable, Iterable, Mapping
-from concurrent.futures import FIRST_COMPLETED, Future, wait
+from concurrent.futures import FIRST_COMPLETED, Executor, Future, wait
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
 from selfnav import atomic
-from selfnav.pools import process_pool
+from selfnav.executors import (
+    BACKENDS,
+    RayExecutor,
+    executor,
+    pack_directory,
+    unpack_directory,
+)
 
 #: Bump to invalidate every cached step (a change in what a step writes).
 CACHE_VERSION = 1
@@ -161,16 +168,43 @@ def execute(
 
     Module-level (picklable) so worker processes can run it.
     """
-    cache = StepCache(root)
-    kind, key = step_dict["kind"], step_dict["key"]
-    final = cache.root / kind / key
-    tmp = cache.root / kind / f"{TMP_PREFIX}{key}"
+    tmp = StepCache(root).root / step_dict["kind"] / f"{TMP_PREFIX}{step_dict['key']}"
     if tmp.exists() and not step_dict["resumable"]:
         shutil.rmtree(tmp)
     tmp.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
     summary = task(step_dict["config"], [Path(p) for p in inputs], tmp, context)
-    seconds = time.perf_counter() - started
+    return publish(root, step_dict, summary, time.perf_counter() - started)
+
+
+def execute_detached(
+    task: Task, step_dict: dict[str, Any], context: dict, *inputs: dict[str, bytes]
+) -> tuple[dict[str, Any], float, dict[str, bytes]]:
+    """Run one step anywhere: inputs arrive as packed directories, outputs go back packed.
+
+    For a worker that may not see the cache's disk (a Ray node); the runner writes
+    the returned files into the step's temporary directory and publishes it.
+    """
+    with tempfile.TemporaryDirectory(prefix="selfnav-step-") as work:
+        dirs = [
+            unpack_directory(files, Path(work) / "inputs" / key)
+            for files, key in zip(inputs, step_dict["inputs"], strict=True)
+        ]
+        out = Path(work) / step_dict["kind"] / step_dict["key"]
+        out.mkdir(parents=True)
+        started = time.perf_counter()
+        summary = task(step_dict["config"], dirs, out, context)
+        seconds = time.perf_counter() - started
+        return summary, seconds, pack_directory(out)
+
+
+def publish(
+    root: str, step_dict: dict[str, Any], summary: dict[str, Any], seconds: float
+) -> dict[str, Any]:
+    """Write ``step.json`` (listing the files) into the step's temporary directory, rename it."""
+    cache = StepCache(root)
+    kind, key = step_dict["kind"], step_dict["key"]
+    tmp = cache.root / kind / f"{TMP_PREFIX}{key}"
     info = {
         "kind": kind,
         "key": key,
@@ -183,7 +217,7 @@ def execute(
         "files": step_files(tmp),
     }
     atomic.write_text(tmp / STEP_FILE, json.dumps(info, indent=1, sort_keys=True) + "\n")
-    atomic.publish_directory(tmp, final)
+    atomic.publish_directory(tmp, cache.root / kind / key)
     return info
 
 
@@ -225,15 +259,19 @@ def _ordered(steps: Iterable[Step]) -> list[Step]:
 
 
 class Runner:
-    """Runs steps that are not in the cache, in dependency order, on worker processes.
+    """Runs steps that are not in the cache, in dependency order, on worker processes or Ray.
 
     Args:
         root: cache directory.
         tasks: the function for each step kind.
-        workers: processes for non-inline steps (1: all in this process).
+        workers: processes (or concurrent Ray tasks) for non-inline steps (1, local:
+            all in this process).
         context: passed to every task (worker counts, backends: never part of a key).
         log: where to append the one-line log of every step (``root/../steps.log``).
         echo: called with each log line (e.g. ``print``).
+        backend: ``local`` processes, or ``ray``: every non-inline step a Ray task
+            (any step kind: a task is a plain function of picklable arguments).
+        address: the Ray cluster (``None``: ``RAY_ADDRESS``, else a local Ray).
     """
 
     def __init__(
@@ -244,13 +282,19 @@ class Runner:
         context: dict[str, Any] | None = None,
         log: str | os.PathLike | None = None,
         echo: Callable[[str], None] | None = None,
+        backend: str = "local",
+        address: str | None = None,
     ) -> None:
+        if backend not in BACKENDS:
+            raise ValueError(f"unknown backend {backend!r}: expected one of {', '.join(BACKENDS)}")
         self.cache = StepCache(root)
         self.tasks = tasks
         self.workers = max(1, int(workers))
         self.context = dict(context or {})
         self.log = Path(log) if log else self.cache.root.parent / LOG_FILE
         self.echo = echo
+        self.backend = backend
+        self.address = address
 
     def _record(self, what: str, step: Step, seconds: float = 0.0, note: str = "") -> None:
         stamp = datetime.now(timezone.utc).isoformat(timespec="seconds")
@@ -310,11 +354,13 @@ class Runner:
                 info = execute(*self._job(s))
                 self._finish(s, info, stats)
             pooled = [s for s in todo if not s.inline]
-            if self.workers == 1 or len(pooled) <= 1:
+            if self.backend == "local" and (self.workers == 1 or len(pooled) <= 1):
                 for s in pooled:
                     self._finish(s, execute(*self._job(s)), stats)
-            else:
-                self._run_pool(pooled, stats)
+            elif pooled:
+                preload = ["selfnav.reproduce.step_kinds"]
+                with executor(self.backend, self.workers, self.address, preload) as pool:
+                    self._run_pool(pooled, stats, pool)
         stats.seconds = time.perf_counter() - started
         return stats
 
@@ -323,24 +369,46 @@ class Runner:
         stats.step_seconds[step.key] = float(info["seconds"])
         self._record("ran", step, float(info["seconds"]))
 
-    def _run_pool(self, steps: list[Step], stats: RunStats) -> None:
+    def _submit(self, step: Step, pool: Executor, shipped: dict[str, Any]) -> Future:
+        """Start ``step`` on ``pool``; on Ray its inputs travel packed (stored once each)."""
+        task, step_dict, root, inputs, context = self._job(step)
+        if not isinstance(pool, RayExecutor):
+            return pool.submit(execute, task, step_dict, root, inputs, context)
+        for d in step.deps:
+            if d.key not in shipped:
+                shipped[d.key] = pool.put(pack_directory(self.cache.path(d)))
+        refs = [shipped[d.key] for d in step.deps]
+        return pool.submit(execute_detached, task, step_dict, context, *refs)
+
+    def _landed(self, step: Step, future: Future, pool: Executor) -> dict[str, Any]:
+        """The finished step's info; a detached step's files are written and published here."""
+        if not isinstance(pool, RayExecutor):
+            return future.result()
+        summary, seconds, files = future.result()
+        tmp = self.cache.temporary(step)
+        if tmp.exists():
+            shutil.rmtree(tmp)
+        unpack_directory(files, tmp)
+        return publish(str(self.cache.root), self._job(step)[1], summary, seconds)
+
+    def _run_pool(self, steps: list[Step], stats: RunStats, pool: Executor) -> None:
         waiting = list(steps)
         running: dict[Future, Step] = {}
-        with process_pool(self.workers, preload=["selfnav.reproduce.step_kinds"]) as pool:
-            try:
-                while waiting or running:
-                    ready = [s for s in waiting if all(self.cache.is_done(d) for d in s.deps)]
-                    for s in ready:
-                        waiting.remove(s)
-                        running[pool.submit(execute, *self._job(s))] = s
-                    if not running:
-                        names = ", ".join(s.name for s in waiting)
-                        raise RuntimeError(f"steps whose inputs never finished: {names}")
-                    done, _ = wait(running, return_when=FIRST_COMPLETED)
-                    for future in done:
-                        step = running.pop(future)
-                        self._finish(step, future.result(), stats)
-            except BaseException:
-                for future in running:
-                    future.cancel()
-                raise
+        shipped: dict[str, Any] = {}
+        try:
+            while waiting or running:
+                ready = [s for s in waiting if all(self.cache.is_done(d) for d in s.deps)]
+                for s in ready:
+                    waiting.remove(s)
+                    running[self._submit(s, pool, shipped)] = s
+                if not running:
+                    names = ", ".join(s.name for s in waiting)
+                    raise RuntimeError(f"steps whose inputs never finished: {names}")
+                done, _ = wait(running, return_when=FIRST_COMPLETED)
+                for future in done:
+                    step = running.pop(future)
+                    self._finish(step, self._landed(step, future, pool), stats)
+        except BaseException:
+            for future in running:
+                future.cancel()
+            raise

@@ -47,6 +47,7 @@ def collect_task(config: dict[str, Any], inputs: list[Path], out: Path, context:
         workers=int(context.get("workers", 1)),
         resume=resume,
         backend=str(context.get("backend", "local")),
+        address=context.get("address"),
         progress=bool(context.get("progress", False)),
     )
     return {

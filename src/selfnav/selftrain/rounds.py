@@ -29,8 +29,10 @@ and deterministic).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import shutil
+import tempfile
 import time
 from collections.abc import Callable
 from concurrent.futures import FIRST_EXCEPTION, wait
@@ -42,12 +44,19 @@ import numpy as np
 import pyarrow as pa
 
 from selfnav import atomic
-from selfnav.collection.backends import import_ray
 from selfnav.collection.branching import BranchingLabeller
 from selfnav.data import records
 from selfnav.data.training_sets import LabelledSet, labelled_set
+from selfnav.executors import (
+    BACKENDS,
+    executor,
+    import_ray,
+    pack_directory,
+    ray_connection,
+    run_once,
+    unpack_directory,
+)
 from selfnav.model.spec import ModelSpec
-from selfnav.pools import process_pool
 from selfnav.selftrain.config import VALIDATION_WORLD_SEED, SelfTrainConfig
 from selfnav.selftrain.driving import drive
 from selfnav.sim.arena_variants import generate_layout
@@ -56,7 +65,6 @@ from selfnav.sim.compiled import Arena
 SELFTRAIN_FORMAT = "selfnav-selftrain/1"
 REPORT_FILE = "selftrain.json"
 CONFIG_FILE = "_selftrain_config.json"
-BACKENDS = ("local", "ray")
 _MODEL_FILES = ("model.json", "weights.safetensors", "curves.csv")
 
 
@@ -133,11 +141,15 @@ def label_chunk(
 
 
 def _chunk_job(args: tuple) -> tuple[pa.Table, dict[str, Any]]:
-    config, round_index, world_index, policy_dir = args
+    config, round_index, world_index, policy = args
     import numba
 
     numba.set_num_threads(1)
-    return label_chunk(config, round_index, world_index, policy_dir)
+    if not isinstance(policy, dict):
+        return label_chunk(config, round_index, world_index, policy)
+    with tempfile.TemporaryDirectory(prefix="selfnav-policy-") as policy_dir:
+        unpack_directory(policy, policy_dir)
+        return label_chunk(config, round_index, world_index, policy_dir)
 
 
 def _shard_name(world_index: int) -> str:
@@ -145,34 +157,29 @@ def _shard_name(world_index: int) -> str:
 
 
 def _map_chunks(
-    jobs: list[tuple], workers: int, backend: str, done: Callable[[pa.Table, dict], None]
+    jobs: list[tuple],
+    workers: int,
+    backend: str,
+    address: str | None,
+    done: Callable[[pa.Table, dict], None],
 ) -> None:
-    """Run chunk jobs here, in worker processes or on Ray; ``done`` gets each result."""
-    if backend == "ray":
-        ray = import_ray()
-        started_here = not ray.is_initialized()
-        if started_here:
-            ray.init(include_dashboard=False, log_to_driver=False)
-        try:
-            remote = ray.remote(_chunk_job)
-            pending = [remote.remote(job) for job in jobs]
-            while pending:
-                ready, pending = ray.wait(pending, num_returns=1)
-                for ref in ready:
-                    done(*ray.get(ref))
-        finally:
-            if started_here:
-                ray.shutdown()
-    elif workers > 1 and len(jobs) > 1:
-        with process_pool(min(workers, len(jobs)), preload=["selfnav.selftrain.rounds"]) as pool:
-            futures = {pool.submit(_chunk_job, job) for job in jobs}
-            while futures:
-                complete, futures = wait(futures, return_when=FIRST_EXCEPTION)
-                for future in complete:
-                    done(*future.result())
-    else:
+    """Run chunk jobs here, in worker processes or on Ray; ``done`` gets each result.
+
+    A Ray task gets the policy network's files (it may run on a machine without this disk).
+    """
+    if backend == "local" and (workers == 1 or len(jobs) <= 1):
         for job in jobs:
             done(*label_chunk(*job))
+        return
+    if backend == "ray":
+        jobs = [(*job[:3], None if job[3] is None else pack_directory(job[3])) for job in jobs]
+    preload = ["selfnav.selftrain.rounds"]
+    with executor(backend, min(workers, len(jobs)), address, preload) as pool:
+        futures = {pool.submit(_chunk_job, job) for job in jobs}
+        while futures:
+            complete, futures = wait(futures, return_when=FIRST_EXCEPTION)
+            for future in complete:
+                done(*future.result())
 
 
 def _training_set(out: Path, upto: int, config: SelfTrainConfig) -> LabelledSet:
@@ -233,6 +240,12 @@ def _score(model_dir: Path, config: SelfTrainConfig, workers: int) -> dict[str, 
     return out
 
 
+def _score_packed(model: dict[str, bytes], config: SelfTrainConfig) -> dict[str, Any]:
+    """:func:`_score` of a network sent as its files (a Ray task on any machine)."""
+    with tempfile.TemporaryDirectory(prefix="selfnav-score-") as model_dir:
+        return _score(unpack_directory(model, model_dir), config, workers=1)
+
+
 def _check_or_write_config(out: Path, config: SelfTrainConfig, resume: bool) -> None:
     path = out / CONFIG_FILE
     wanted = json.dumps(config.to_dict(), sort_keys=True, indent=1)
@@ -255,20 +268,40 @@ def selftrain(
     backend: str = "local",
     resume: bool = False,
     progress: bool = False,
+    address: str | None = None,
 ) -> dict[str, Any]:
-    """Run (or finish) the rounds into ``out``; returns what ``selftrain.json`` holds."""
+    """Run (or finish) the rounds into ``out``; returns what ``selftrain.json`` holds.
+
+    ``backend="ray"`` runs every round's driving and labelling (``workers`` tasks at a
+    time), training and scoring as Ray tasks on the cluster at ``address``
+    (``None``: ``RAY_ADDRESS``, else a local Ray): the same files as ``local``.
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    if address is not None and backend != "ray":
+        raise ValueError(f"a Ray address ({address}) needs backend ray, got {backend!r}")
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    if backend == "ray":
+        import_ray()  # before anything is written
+    with ray_connection(address) if backend == "ray" else contextlib.nullcontext():
+        return _selftrain(Path(out), config, workers, backend, address, resume, progress)
+
+
+def _selftrain(
+    out: Path,
+    config: SelfTrainConfig,
+    workers: int,
+    backend: str,
+    address: str | None,
+    resume: bool,
+    progress: bool,
+) -> dict[str, Any]:
     from tqdm.auto import tqdm
 
     from selfnav.model.store import load_model, save_model
     from selfnav.model.training import train, write_curves_csv
 
-    if backend not in BACKENDS:
-        raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
-    if workers < 1:
-        raise ValueError(f"workers must be >= 1, got {workers}")
-    if backend == "ray":
-        import_ray()  # before anything is written
-    out = Path(out)
     _check_or_write_config(out, config, resume)
     spec = ModelSpec.from_image_type(config.image, heads="multilabel")
     timings: dict[str, float] = {}
@@ -302,7 +335,7 @@ def selftrain(
             bar.update(stats["states"])
 
         jobs = [(config, k, w, policy) for w in todo]
-        _map_chunks(jobs, workers, backend, done)
+        _map_chunks(jobs, workers, backend, address, done)
         bar.close()
         chunks = [records.shard_stats(p) for p in records.list_shards(data_dir)]
         timings[f"round {k} data s"] = round(time.perf_counter() - t0, 2)
@@ -312,7 +345,8 @@ def selftrain(
         if policy is not None and config.warm_epochs:
             init = load_model(policy).tensors
             train_config = replace(config.train, epochs=config.warm_epochs)
-        result = train(data, spec, train_config, progress=progress, init=init)
+        shown = progress and backend == "local"
+        result = run_once(backend, address, train, data, spec, train_config, shown, init=init)
         timings[f"round {k} training s"] = round(time.perf_counter() - t0, 2)
         if round_dir.exists():
             shutil.rmtree(round_dir)
@@ -328,7 +362,10 @@ def selftrain(
         save_model(tmp_dir, spec, result.tensors, meta)
         write_curves_csv(result.curves, tmp_dir / "curves.csv")
         t0 = time.perf_counter()
-        evaluation = _score(tmp_dir, config, workers)
+        if backend == "local":
+            evaluation = _score(tmp_dir, config, workers)
+        else:
+            evaluation = run_once(backend, address, _score_packed, pack_directory(tmp_dir), config)
         timings[f"round {k} evaluation s"] = round(time.perf_counter() - t0, 2)
         training = {k2: v for k2, v in result.summary.items() if k2 != "seconds"}
         summary = {

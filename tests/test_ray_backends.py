@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import threading
 import time
 from pathlib import Path
 
@@ -88,6 +89,8 @@ def test_ray_executor_runs_at_most_workers_tasks_at_once_and_raises_their_errors
         failed = pool.submit(boom)
         with pytest.raises(ValueError, match="bad task"):
             failed.result()
+        with pytest.raises(TypeError, match="pickle"):
+            pool.submit(len, threading.Lock()).result()  # refused, not hung
     assert [r[0] for r in results] == [0, 1, 2, 3]
     spans = sorted(r[1:] for r in results)
     assert all(a[1] <= b[0] for a, b in itertools.pairwise(spans)), "ran side by side"
@@ -129,7 +132,7 @@ def test_selftrain_on_ray_writes_the_same_model_and_report_as_local(local_ray, t
     here = selftrain(tmp_path / "local", config, workers=2)
     there = selftrain(tmp_path / "ray", config, workers=2, backend="ray")
     assert there == here
-    for name in ("selftrain.json", "weights.safetensors", "model.json"):
+    for name in ("selftrain.json", "weights.safetensors", "curves.csv"):
         assert (tmp_path / "ray" / name).read_bytes() == (tmp_path / "local" / name).read_bytes()
 
 

@@ -114,8 +114,12 @@ class RayExecutor(Executor):
                 self._wake.wait()
             while self._queue and len(self._running) < self._workers:
                 future, fn, args, kwargs = self._queue.popleft()
-                if future.set_running_or_notify_cancel():
+                if not future.set_running_or_notify_cancel():
+                    continue
+                try:
                     self._running[self._remote(fn).remote(*args, **kwargs)] = future
+                except BaseException as exc:  # e.g. an argument that cannot be pickled
+                    future.set_exception(exc)
             return bool(self._running or self._queue or not self._closing)
 
     def _dispatch(self) -> None:

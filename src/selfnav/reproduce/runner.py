@@ -35,16 +35,23 @@ import json
 import math
 import os
 import shutil
+import tempfile
 import time
 from collections.abc import Callable, Iterable, Mapping
-from concurrent.futures import FIRST_COMPLETED, Future, wait
+from concurrent.futures import FIRST_COMPLETED, Executor, Future, wait
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
 from selfnav import atomic
-from selfnav.pools import process_pool
+from selfnav.executors import (
+    BACKENDS,
+    RayExecutor,
+    executor,
+    pack_directory,
+    unpack_directory,
+)
 
 #: Bump to invalidate every cached step (a change in what a step writes).
 CACHE_VERSION = 1
@@ -237,6 +244,40 @@ def execute_batch(
     return [_publish(d, t, s, share) for d, t, s in zip(step_dicts, tmps, summaries, strict=True)]
 
 
+def execute_detached(
+    run: Task | BatchTask,
+    step_dicts: list[dict[str, Any]],
+    context: dict,
+    *inputs: dict[str, bytes],
+) -> list[tuple[dict[str, Any], float, dict[str, bytes]]]:
+    """Run one step (a task) or a batch of steps (a batch task) anywhere.
+
+    For a worker that may not see the cache's disk (a Ray node): the inputs arrive
+    as packed directories, one per distinct input key in the order the steps name
+    them, and each step's output goes back packed with its summary and its share of
+    the time; the runner writes the files into the step's temporary directory and
+    publishes it.
+    """
+    keys = list(dict.fromkeys(k for d in step_dicts for k in d["inputs"]))
+    with tempfile.TemporaryDirectory(prefix="selfnav-step-") as work:
+        where = {
+            key: unpack_directory(files, Path(work) / "inputs" / key)
+            for key, files in zip(keys, inputs, strict=True)
+        }
+        dirs = [[where[k] for k in d["inputs"]] for d in step_dicts]
+        outs = [Path(work) / d["kind"] / d["key"] for d in step_dicts]
+        for out in outs:
+            out.mkdir(parents=True)
+        configs = [d["config"] for d in step_dicts]
+        started = time.perf_counter()
+        if len(step_dicts) == 1:
+            summaries = [run(configs[0], dirs[0], outs[0], context)]  # type: ignore[arg-type]
+        else:
+            summaries = run(configs, dirs, outs, context)  # type: ignore[arg-type]
+        share = (time.perf_counter() - started) / len(step_dicts)
+        return [(s, share, pack_directory(o)) for s, o in zip(summaries, outs, strict=True)]
+
+
 @dataclass
 class RunStats:
     """What one run of the runner did: keys ran and reused, per kind, and wall time."""
@@ -275,16 +316,20 @@ def _ordered(steps: Iterable[Step]) -> list[Step]:
 
 
 class Runner:
-    """Runs steps that are not in the cache, in dependency order, on worker processes.
+    """Runs steps that are not in the cache, in dependency order, on worker processes or Ray.
 
     Args:
         root: cache directory.
         tasks: the function for each step kind.
-        workers: processes for non-inline steps (1: all in this process).
+        workers: processes (or concurrent Ray tasks) for non-inline steps (1, local:
+            all in this process).
         context: passed to every task (worker counts, backends: never part of a key).
         log: where to append the one-line log of every step (``root/../steps.log``).
         echo: called with each log line (e.g. ``print``).
         batches: kinds whose steps may run several in one call (see :data:`Batching`).
+        backend: ``local`` processes, or ``ray``: every non-inline step (or batch) a
+            Ray task (any step kind: a task is a plain function of picklable arguments).
+        address: the Ray cluster (``None``: ``RAY_ADDRESS``, else a local Ray).
     """
 
     def __init__(
@@ -296,7 +341,11 @@ class Runner:
         log: str | os.PathLike | None = None,
         echo: Callable[[str], None] | None = None,
         batches: Mapping[str, Batching] | None = None,
+        backend: str = "local",
+        address: str | None = None,
     ) -> None:
+        if backend not in BACKENDS:
+            raise ValueError(f"unknown backend {backend!r}: expected one of {', '.join(BACKENDS)}")
         self.cache = StepCache(root)
         self.batches = dict(batches or {})
         self.tasks = tasks
@@ -304,6 +353,8 @@ class Runner:
         self.context = dict(context or {})
         self.log = Path(log) if log else self.cache.root.parent / LOG_FILE
         self.echo = echo
+        self.backend = backend
+        self.address = address
 
     def _record(self, what: str, step: Step, seconds: float = 0.0, note: str = "") -> None:
         stamp = datetime.now(timezone.utc).isoformat(timespec="seconds")
@@ -409,12 +460,14 @@ class Runner:
                 info = execute(*self._job(s))
                 self._finish(s, info, stats)
             units = self._units([s for s in todo if not s.inline])
-            if self.workers == 1 or len(units) <= 1:
+            if self.backend == "local" and (self.workers == 1 or len(units) <= 1):
                 for unit in units:
                     fn, args = self._unit_job(unit)
                     self._finish_unit(unit, fn(*args), stats)
-            else:
-                self._run_pool(units, stats)
+            elif units:
+                preload = ["selfnav.reproduce.step_kinds"]
+                with executor(self.backend, self.workers, self.address, preload) as pool:
+                    self._run_pool(units, stats, pool)
         stats.seconds = time.perf_counter() - started
         return stats
 
@@ -427,27 +480,53 @@ class Runner:
         stats.step_seconds[step.key] = float(info["seconds"])
         self._record("ran", step, float(info["seconds"]))
 
-    def _run_pool(self, units: list[list[Step]], stats: RunStats) -> None:
+    def _submit(self, unit: list[Step], pool: Executor, shipped: dict[str, Any]) -> Future:
+        """Start ``unit`` on ``pool``; on Ray its inputs travel packed (stored once each)."""
+        fn, args = self._unit_job(unit)
+        if not isinstance(pool, RayExecutor):
+            return pool.submit(fn, *args)
+        deps = list({d.key: d for s in unit for d in s.deps}.values())
+        for d in deps:
+            if d.key not in shipped:
+                shipped[d.key] = pool.put(pack_directory(self.cache.path(d)))
+        run = self.tasks[unit[0].kind] if len(unit) == 1 else self.batches[unit[0].kind][0]
+        step_dicts = [self._step_dict(s) for s in unit]
+        refs = [shipped[d.key] for d in deps]
+        return pool.submit(execute_detached, run, step_dicts, self.context, *refs)
+
+    def _landed(self, unit: list[Step], future: Future, pool: Executor) -> Any:
+        """The finished unit's info; a detached unit's files are written and published here."""
+        if not isinstance(pool, RayExecutor):
+            return future.result()
+        infos = []
+        for step, (summary, seconds, files) in zip(unit, future.result(), strict=True):
+            tmp = self.cache.temporary(step)
+            if tmp.exists():
+                shutil.rmtree(tmp)
+            unpack_directory(files, tmp)
+            infos.append(_publish(self._step_dict(step), tmp, summary, seconds))
+        return infos if len(unit) > 1 else infos[0]
+
+    def _run_pool(self, units: list[list[Step]], stats: RunStats, pool: Executor) -> None:
         waiting = list(units)
         running: dict[Future, list[Step]] = {}
-        with process_pool(self.workers, preload=["selfnav.reproduce.step_kinds"]) as pool:
-            try:
-                while waiting or running:
-                    ready = [
-                        u for u in waiting if all(self.cache.is_done(d) for s in u for d in s.deps)
-                    ]
-                    for unit in ready:
-                        waiting.remove(unit)
-                        fn, args = self._unit_job(unit)
-                        running[pool.submit(fn, *args)] = unit
-                    if not running:
-                        names = ", ".join(s.name for u in waiting for s in u)
-                        raise RuntimeError(f"steps whose inputs never finished: {names}")
-                    done, _ = wait(running, return_when=FIRST_COMPLETED)
-                    for future in done:
-                        unit = running.pop(future)
-                        self._finish_unit(unit, future.result(), stats)
-            except BaseException:
-                for future in running:
-                    future.cancel()
-                raise
+        shipped: dict[str, Any] = {}
+        try:
+            while waiting or running:
+                ready = [
+                    u for u in waiting if all(self.cache.is_done(d) for s in u for d in s.deps)
+                ]
+                for unit in ready:
+                    waiting.remove(unit)
+                    running[self._submit(unit, pool, shipped)] = unit
+                if not running:
+                    names = ", ".join(s.name for u in waiting for s in u)
+                    raise RuntimeError(f"steps whose inputs never finished: {names}")
+                done, _ = wait(running, return_when=FIRST_COMPLETED)
+                for future in done:
+                    unit = running.pop(future)
+                    self._finish_unit(unit, self._landed(unit, future, pool), stats)
+        except BaseException:
+            for future in running:
+                future.cancel()
+            raise

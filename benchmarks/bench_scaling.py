@@ -168,15 +168,32 @@ def part_budgets(quick: bool, root: Path) -> dict:
         "train 2x67 (images x epochs)",
         [
             (
-                train_step(base.replace(per_decision=p, epochs=e), data, "bench", "2x67",
-                           "collision-avoidance", "unsupervised", 0),
+                train_step(
+                    base.replace(per_decision=p, epochs=e),
+                    data,
+                    "bench",
+                    "2x67",
+                    "collision-avoidance",
+                    "unsupervised",
+                    0,
+                ),
                 lambda s, e=e: s["images"] * e,
             )
             for p, e in budgets
         ],
     )
-    model = train_step(base, data, "bench", "2x67", "collision-avoidance", "unsupervised", 0)
-    for controller, options, dep in (("cnn", {}, model), ("expert", {"depth": 3}, None)):
+    # A network measured above (reused from the cache), and the expert at the profile's depth.
+    model = train_step(
+        base.replace(per_decision=1_000, epochs=2),
+        data,
+        "bench",
+        "2x67",
+        "collision-avoidance",
+        "unsupervised",
+        0,
+    )
+    expert = {"depth": base.expert_depth}
+    for controller, options, dep in (("cnn", {}, model), ("expert", expert, None)):
         measure(
             f"evaluate {controller} (decisions)",
             [
@@ -205,9 +222,7 @@ def main() -> None:
         root = Path(tmp)
         if args.part in ("backends", "both"):
             workers = [int(k) for k in args.workers.split(",")]
-            found["backends"] = part_backends(
-                args.profile, workers, args.backends.split(","), root
-            )
+            found["backends"] = part_backends(args.profile, workers, args.backends.split(","), root)
         if args.part in ("budgets", "both"):
             found["budgets"] = part_budgets(args.quick, root)
     print(f"load average at end: {os.getloadavg()}", flush=True)

@@ -89,8 +89,8 @@ def test_ray_executor_runs_at_most_workers_tasks_at_once_and_raises_their_errors
         failed = pool.submit(boom)
         with pytest.raises(ValueError, match="bad task"):
             failed.result()
-        with pytest.raises(TypeError, match="pickle"):
-            pool.submit(len, threading.Lock()).result()  # refused, not hung
+        with pytest.raises(TypeError, match="pickle|serializ"):
+            pool.submit(spell, threading.Lock()).result()  # refused, not hung
     assert [r[0] for r in results] == [0, 1, 2, 3]
     spans = sorted(r[1:] for r in results)
     assert all(a[1] <= b[0] for a, b in itertools.pairwise(spans)), "ran side by side"

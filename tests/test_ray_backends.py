@@ -17,6 +17,7 @@ import pytest
 ray = pytest.importorskip("ray", reason="the ray extra: pip install selfnav[ray]")
 pytest.importorskip("torch", reason="training steps need the train extra")
 
+from selfnav.cli import main
 from selfnav.executors import RayExecutor, pack_directory, unpack_directory
 from selfnav.reproduce import get_profile, reproduce
 from selfnav.selftrain.rounds import selftrain
@@ -89,7 +90,7 @@ def test_ray_executor_runs_at_most_workers_tasks_at_once_and_raises_their_errors
         failed = pool.submit(boom)
         with pytest.raises(ValueError, match="bad task"):
             failed.result()
-        with pytest.raises(TypeError, match="pickle|serializ"):
+        with pytest.raises(TypeError, match=r"pickle|serializ"):
             pool.submit(spell, threading.Lock()).result()  # refused, not hung
     assert [r[0] for r in results] == [0, 1, 2, 3]
     spans = sorted(r[1:] for r in results)
@@ -136,9 +137,12 @@ def test_selftrain_on_ray_writes_the_same_model_and_report_as_local(local_ray, t
         assert (tmp_path / "ray" / name).read_bytes() == (tmp_path / "local" / name).read_bytes()
 
 
-def test_an_address_without_the_ray_backend_is_refused(tmp_path):
+def test_an_address_without_the_ray_backend_is_refused(tmp_path, capsys):
     with pytest.raises(ValueError, match="needs backend ray"):
         reproduce(get_profile("smoke"), tmp_path / "r", address="127.0.0.1:6379")
     with pytest.raises(ValueError, match="needs backend ray"):
         selftrain(tmp_path / "s", tiny_selftrain_config(), address="127.0.0.1:6379")
-    assert not (tmp_path / "r").exists() and not (tmp_path / "s").exists()
+    args = ["--out", str(tmp_path / "c"), "--address", "127.0.0.1:6379"]
+    assert main(["reproduce", "--profile", "smoke", *args]) == 2
+    assert "needs backend ray" in capsys.readouterr().err
+    assert not any(tmp_path.iterdir()), "nothing is written"

@@ -47,6 +47,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     config_argument(
         p, CollectConfig, "goal_bearing_deg", "--goal-bearing", type=finite, metavar="DEG"
     )
+    config_argument(p, CollectConfig, "realism", help="sensor and motion realism profile")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -72,6 +73,7 @@ def run(args: argparse.Namespace) -> int:
     report = {
         "out": str(summary.out),
         "mode": config.mode,
+        **({"realism": config.realism} if config.realism != "none" else {}),
         "world_id": world.world_id,
         "good": summary.good,
         "records": summary.records,

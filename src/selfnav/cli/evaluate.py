@@ -82,6 +82,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="sensor and motion realism profile (default: none, the perfect robot)",
     )
     p.add_argument(
+        "--deskew",
+        action="store_true",
+        help="the controller sees each scan de-skewed from odometry (with a realism profile "
+        "whose scans take time)",
+    )
+    p.add_argument(
         "--workers", type=positive_int, help="worker processes (default: min(runs, CPUs))"
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -133,6 +139,7 @@ def run(args: argparse.Namespace) -> int:
         layouts=layouts,
         turn_worlds=turn,
         realism=args.realism,
+        deskew=args.deskew,
     )
     files = save_evaluation(evaluation, args.out)
     files["plot"] = plot_trajectories(evaluation, Path(args.out) / "trajectories.png")

@@ -16,7 +16,13 @@ import pyarrow as pa
 import pyarrow.compute as pc
 
 from selfnav import vocabulary
-from selfnav.collection.config import EPISODE_STRIDE, CollectConfig, chunk_rng, shard_name
+from selfnav.collection.config import (
+    EPISODE_STRIDE,
+    CollectConfig,
+    chunk_rng,
+    realism_rng,
+    shard_name,
+)
 from selfnav.collection.directory import job_manifest
 from selfnav.collection.expert_data import ExpertWalker
 from selfnav.collection.unsupervised import PaperRules, RawRecords, UnsupervisedWalker
@@ -27,6 +33,8 @@ from selfnav.frames import yaw_to_bearing_deg
 from selfnav.sim.compiled import Arena
 from selfnav.sim.kinematics import RobotConfig
 from selfnav.sim.lidar import Lidar
+from selfnav.sim.real_lidar import RealLidar
+from selfnav.sim.realism import Realism, compass_errors_deg
 from selfnav.sim.world import World
 
 
@@ -47,20 +55,44 @@ def records_table(
     config: CollectConfig,
     chunk: int,
     lidar: Lidar | None = None,
+    noise_rng: np.random.Generator | None = None,
+    period_s: float | None = None,
 ) -> pa.Table:
-    """Scan each record's pose (exactly, no noise) and build its records table."""
+    """Scan each record's pose and build its records table.
+
+    Exactly, without realism; with ``config.realism`` the scans (skewed along each
+    record's arrival command, a move lasting ``period_s``) and the compass
+    readings get the profile's errors, drawn from ``noise_rng``.
+    """
     lidar = lidar or Lidar(world.obstacles)
+    realism = Realism.profile(config.realism)
+    # The realistic lidar and the generator every error is drawn from.
+    noisy: tuple[RealLidar, np.random.Generator] | None = None
+    if realism.active:
+        if noise_rng is None:
+            raise ValueError("a collection with realism needs its noise_rng")
+        period = period_s or RobotConfig().decision_period_s
+        noisy = (RealLidar(lidar, realism.lidar, period), noise_rng)
     n = len(raw)
     ranges = np.empty((n, lidar.config.beams), dtype=np.float32)
     for start in range(0, n, SCAN_BLOCK):
         block = raw.poses[start : start + SCAN_BLOCK]
-        ranges[start : start + len(block)] = lidar.scan_many(block)
+        if noisy is None:
+            ranges[start : start + len(block)] = lidar.scan_many(block)
+        else:
+            motion = raw.arrivals[start : start + SCAN_BLOCK]
+            ranges[start : start + len(block)] = noisy[0].scan_many(block, noisy[1], motion)
     if n and raw.episodes.max() >= EPISODE_STRIDE:
         raise CollectionError(f"chunk {chunk}: more than {EPISODE_STRIDE} runs; use smaller chunks")
+    bearings = yaw_to_bearing_deg(raw.poses[:, 2]) if n else np.empty(0)
+    if noisy is not None and realism.compass.active and n:
+        clearance = world.clearance(raw.poses[:, :2])
+        errors = compass_errors_deg(realism.compass, raw.poses[:, :2], clearance, noisy[1])
+        bearings = (bearings + errors) % 360.0
     return records.decision_table(
         ranges,
         raw.poses,
-        yaw_to_bearing_deg(raw.poses[:, 2]) if n else np.empty(0),
+        bearings,
         raw.decisions,
         raw.good,
         goal_bearing_deg=config.goal_bearing_deg,
@@ -90,10 +122,13 @@ def collect_chunk(
     target = targets[index]
     started = time.perf_counter()
     rng = chunk_rng(config.seed, index)
+    realism = Realism.profile(config.realism)
+    noise_rng = realism_rng(config.seed, index) if realism.active else None
     walker: UnsupervisedWalker | ExpertWalker
     if config.mode == "unsupervised":
         arena = Arena.build(world, robot, config.goal_bearing_deg)
-        walker = UnsupervisedWalker(arena, rng, PaperRules(config.horizon, config.reset_at_goal))
+        rules = PaperRules(config.horizon, config.reset_at_goal)
+        walker = UnsupervisedWalker(arena, rng, rules, motion=realism.motion, noise_rng=noise_rng)
     else:
         walker = ExpertWalker(
             world,
@@ -102,6 +137,8 @@ def collect_chunk(
             config.goal_bearing_deg,
             ExpertConfig(config.depth),
             config.north_reset,
+            motion=realism.motion,
+            noise_rng=noise_rng,
         )
     raw = walker.run(target, max_decisions=target * config.max_decisions_per_good)
     if walker.good < target:
@@ -110,7 +147,8 @@ def collect_chunk(
             "decisions; the world leaves the robot no room to move"
             + (f" for --horizon {config.horizon}" if config.mode == "unsupervised" else "")
         )
-    table = records_table(raw, world, config, index)
+    period = (robot or RobotConfig()).decision_period_s
+    table = records_table(raw, world, config, index, noise_rng=noise_rng, period_s=period)
     stats: dict[str, Any] = {
         "chunk": index,
         "job": job_manifest(world, config, robot).job_hash,

@@ -14,6 +14,7 @@ import numpy as np
 
 from selfnav.collection.unsupervised import PaperRules
 from selfnav.controllers.expert import ExpertConfig
+from selfnav.sim.realism import PROFILES
 
 MODES = ("unsupervised", "expert")
 BACKENDS = ("local", "ray")
@@ -23,6 +24,8 @@ DEFAULT_CHUNK_GOOD = 10_000
 INT64_MAX = 2**63 - 1
 #: ``episode = chunk * EPISODE_STRIDE + run within the chunk``.
 EPISODE_STRIDE = 1_000_000
+#: Second spawn-key element of a chunk's realism generator.
+REALISM_STREAM = 1
 
 
 @dataclass(frozen=True)
@@ -42,6 +45,10 @@ class CollectConfig:
         max_decisions_per_good: a chunk gives up (a world with no room to move)
             after this many decisions per good record it was asked for.
         compression: Parquet codec of the shards.
+        realism: sensor and motion realism profile (:class:`selfnav.sim.realism.Realism`):
+            noisy scans, skew, compass errors, slip and latency, drawn from a
+            generator of their own; ``none`` (the perfect robot) leaves the records
+            exactly as without it.
     """
 
     mode: str = field(default="unsupervised", metadata={"choices": MODES})
@@ -55,6 +62,7 @@ class CollectConfig:
     goal_bearing_deg: float = 0.0
     max_decisions_per_good: int = 1000
     compression: str = "zstd"
+    realism: str = field(default="none", metadata={"choices": PROFILES})
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -79,6 +87,10 @@ class CollectConfig:
         ExpertConfig(self.depth)
         if self.north_reset < 0:
             raise ValueError(f"north_reset must be >= 0, got {self.north_reset}")
+        if self.realism not in PROFILES:
+            raise ValueError(
+                f"unknown realism {self.realism!r}: expected one of {', '.join(PROFILES)}"
+            )
 
     @property
     def source(self) -> str:
@@ -92,7 +104,9 @@ class CollectConfig:
 
     def options(self) -> dict[str, Any]:
         """Everything besides world, mode, seed and sizes that changes the records."""
-        common = {"goal_bearing_deg": float(self.goal_bearing_deg)}
+        common: dict[str, Any] = {"goal_bearing_deg": float(self.goal_bearing_deg)}
+        if self.realism != "none":  # absent for the perfect robot: its jobs are unchanged
+            common["realism"] = self.realism
         if self.mode == "unsupervised":
             return {**common, "horizon": int(self.horizon), "reset_at_goal": self.reset_at_goal}
         return {**common, "depth": int(self.depth), "north_reset": int(self.north_reset)}
@@ -101,6 +115,12 @@ class CollectConfig:
 def chunk_rng(seed: int, index: int) -> np.random.Generator:
     """The generator of chunk ``index``: the ``index``-th child of ``SeedSequence(seed)``."""
     return np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(index,))))
+
+
+def realism_rng(seed: int, index: int) -> np.random.Generator:
+    """The generator of chunk ``index``'s realism (noise, slips), apart from its walk's."""
+    key = (index, REALISM_STREAM)
+    return np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=key)))
 
 
 def shard_name(index: int) -> str:

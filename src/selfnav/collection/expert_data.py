@@ -6,6 +6,10 @@ travel in sector N "so that every orientation is covered" (SPEC section 5).
 Every decision is a record: ``good`` when its move did not collide, ``bad``
 when it did (the expert rarely collides; when it does, the place was a trap
 its look-ahead could not avoid).
+
+Motion realism (slip, latency) drives each chosen move through
+:func:`selfnav.sim.actuation.actuated_move`, drawing from a second generator; the
+expert still plans with the ideal moves, as a real one would.
 """
 
 from __future__ import annotations
@@ -15,8 +19,10 @@ import numpy as np
 from selfnav.collection.unsupervised import RawRecords
 from selfnav.controllers.expert import Expert, ExpertConfig
 from selfnav.frames import Sector, sector_of, yaw_to_bearing_deg
+from selfnav.sim.actuation import actuated_move
 from selfnav.sim.compiled import Arena, at_goal, move, random_reset
 from selfnav.sim.kinematics import RobotConfig
+from selfnav.sim.realism import MotionRealism
 from selfnav.sim.shapes import WorldError
 from selfnav.sim.world import World
 
@@ -35,6 +41,8 @@ class ExpertWalker:
         config: the expert's search (``depth`` and scoring).
         north_reset: reset after this many consecutive decisions taken in sector N
             (0: never).
+        motion: wheel slip and actuation latency (none by default).
+        noise_rng: the generator slip is drawn from (needed when ``motion`` is on).
     """
 
     def __init__(
@@ -45,6 +53,8 @@ class ExpertWalker:
         goal_bearing_deg: float = 0.0,
         config: ExpertConfig | None = None,
         north_reset: int = 5,
+        motion: MotionRealism | None = None,
+        noise_rng: np.random.Generator | None = None,
     ) -> None:
         if north_reset < 0:
             raise ValueError(f"north_reset must be >= 0, got {north_reset}")
@@ -60,6 +70,12 @@ class ExpertWalker:
         self._step = 0
         self._north = 0
         self._good = 0
+        motion = motion or MotionRealism()
+        if motion.active and noise_rng is None:
+            raise ValueError("motion realism needs a noise_rng to draw slips from")
+        self._motion = motion.kernel_array(self.arena.period_s) if motion.active else None
+        self._noise_rng = noise_rng
+        self._driving = np.zeros(2)
 
     @property
     def good(self) -> int:
@@ -82,6 +98,7 @@ class ExpertWalker:
         self._counts["episodes"] += 1
         self._step = 0
         self._north = 0
+        self._driving = np.zeros(2)
         return x, y, yaw
 
     def run(self, good: int, max_decisions: int | None = None) -> RawRecords:
@@ -98,11 +115,10 @@ class ExpertWalker:
                 self._pose = self._reset()
             x, y, yaw = self._pose
             d = self.expert.choose_xyyaw(x, y, yaw)
-            hit, nx, ny, nyaw = move(
-                x, y, yaw, d, a.moves, a.bumper, a.polygons, a.centres, a.radii
-            )
+            arrival = self._driving
+            hit, nx, ny, nyaw = self._move(x, y, yaw, d)
             self._counts["decisions"] += 1
-            rows.append((x, y, yaw, d, not hit, self._episode, self._step))
+            rows.append((x, y, yaw, d, not hit, self._episode, self._step, *arrival))
             if hit:
                 self._counts["collisions"] += 1
                 self._counts["bad"] += 1
@@ -128,4 +144,28 @@ class ExpertWalker:
             table[:, 4].astype(bool),
             table[:, 5].astype(np.int64),
             table[:, 6].astype(np.int64),
+            np.ascontiguousarray(table[:, 7:9]),
         )
+
+    def _move(self, x: float, y: float, yaw: float, d: int) -> tuple[bool, float, float, float]:
+        """Drive decision ``d`` (with the motion realism, if any)."""
+        a = self.arena
+        if self._motion is None:
+            self._driving = a.moves[d].copy()
+            return move(x, y, yaw, d, a.moves, a.bumper, a.polygons, a.centres, a.radii)
+        hit, nx, ny, nyaw, linear, angular = actuated_move(
+            x,
+            y,
+            yaw,
+            self._driving,
+            a.moves[d, 0],
+            a.moves[d, 1],
+            self._motion,
+            self._noise_rng,
+            a.bumper,
+            a.polygons,
+            a.centres,
+            a.radii,
+        )
+        self._driving = np.array([linear, angular])
+        return hit, nx, ny, nyaw

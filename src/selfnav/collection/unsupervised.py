@@ -24,7 +24,14 @@ a walk runs in constant memory however long it lasts. The walk is one compiled
 loop (numba) driving the simulator's own swept-collision kernel; its state lives
 in arrays, so :meth:`UnsupervisedWalker.run` can stop whenever it is asked to
 and carry on later exactly where it was. Nothing is scanned here: the caller
-scans the poses of the records it keeps.
+scans the poses of the records it keeps, with the command each point was arrived
+by (for a scan skewed along it).
+
+With motion realism (slip, latency) each move is driven by
+:func:`selfnav.sim.actuation.actuated_move` from a second generator, so the
+walk's own draws stay as they were; a bump stops the robot (the next move's
+latency then starts from standstill). Without it the walk is the paper's,
+draw for draw.
 """
 
 from __future__ import annotations
@@ -35,7 +42,9 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+from selfnav.sim.actuation import actuated_move
 from selfnav.sim.compiled import Arena, at_goal, move, random_reset
+from selfnav.sim.realism import MotionRealism
 from selfnav.sim.shapes import WorldError
 
 # Indices into the walker's integer state.
@@ -87,6 +96,8 @@ class RawRecords:
         good: (n,) True for good records, False for bad ones.
         episodes: (n,) run index (one run per reset) within the walk.
         steps: (n,) index of the decision point within its run, from 0 at the reset.
+        arrivals: (n, 2) ``[linear_m, angular_rad]`` command the robot was driving
+            when it reached the decision point (zeros at a reset).
     """
 
     poses: NDArray[np.float64]
@@ -94,6 +105,7 @@ class RawRecords:
     good: NDArray[np.bool_]
     episodes: NDArray[np.int64]
     steps: NDArray[np.int64]
+    arrivals: NDArray[np.float64]
 
     @classmethod
     def concat(cls, parts: list[RawRecords]) -> RawRecords:
@@ -105,6 +117,7 @@ class RawRecords:
                 np.empty(0, bool),
                 np.empty(0, np.int64),
                 np.empty(0, np.int64),
+                np.empty((0, 2)),
             )
         return cls(
             np.concatenate([p.poses for p in parts]),
@@ -112,6 +125,7 @@ class RawRecords:
             np.concatenate([p.good for p in parts]),
             np.concatenate([p.episodes for p in parts]),
             np.concatenate([p.steps for p in parts]),
+            np.concatenate([p.arrivals for p in parts]),
         )
 
     def __len__(self) -> int:
@@ -119,22 +133,28 @@ class RawRecords:
 
 
 @njit(cache=True)
-def _emit(out, row, pose, decision, good, episode, step):  # pragma: no cover - compiled
+def _emit(out, row, pose, decision, good, episode, step, arrival):  # pragma: no cover
     """Write one record (a decision point and the option taken there) as output ``row``.
 
-    ``out`` is the tuple ``(poses, decisions, good, episodes, steps)`` of output arrays.
+    ``out`` is the tuple ``(poses, decisions, good, episodes, steps, arrivals)`` of
+    output arrays.
     """
-    out_pose, out_dec, out_good, out_episode, out_step = out
+    out_pose, out_dec, out_good, out_episode, out_step, out_arrive = out
     out_pose[row, 0], out_pose[row, 1], out_pose[row, 2] = pose[0], pose[1], pose[2]
     out_dec[row] = decision
     out_good[row] = good
     out_episode[row] = episode
     out_step[row] = step
+    out_arrive[row, 0], out_arrive[row, 1] = arrival[0], arrival[1]
 
 
 @njit(cache=True)
 def _walk(
     rng,
+    noise_rng,
+    motion,
+    realistic,
+    driving,
     polygons,
     centres,
     radii,
@@ -153,11 +173,13 @@ def _walk(
     ring_pose,
     ring_dec,
     ring_tried,
+    ring_arrive,
     out_pose,
     out_dec,
     out_good,
     out_episode,
     out_step,
+    out_arrive,
     trace,
 ):  # pragma: no cover - compiled
     """Walk until ``target_good`` good records, a full output buffer or ``max_decisions``.
@@ -167,7 +189,7 @@ def _walk(
     rollback_point]`` log every executed decision while it has room (m may be 0).
     """
     width = ring_pose.shape[0]
-    out = (out_pose, out_dec, out_good, out_episode, out_step)
+    out = (out_pose, out_dec, out_good, out_episode, out_step, out_arrive)
     rows = 0
     traced = 0
     while (
@@ -187,6 +209,8 @@ def _walk(
             counts[_EPISODES] += 1
             ring_pose[0, 0], ring_pose[0, 1], ring_pose[0, 2] = x, y, yaw
             ring_tried[0] = 0
+            ring_arrive[0, 0], ring_arrive[0, 1] = 0.0, 0.0
+            driving[0], driving[1] = 0.0, 0.0
         c, n = state[_C], state[_N]
         point = n
         i = n % width
@@ -202,17 +226,38 @@ def _walk(
                 pick -= 1
         ring_tried[i] = tried | (1 << d)
         ring_dec[i] = d
-        hit, nx, ny, nyaw = move(
-            ring_pose[i, 0],
-            ring_pose[i, 1],
-            ring_pose[i, 2],
-            d,
-            moves,
-            bumper,
-            polygons,
-            centres,
-            radii,
-        )
+        if realistic:
+            hit, nx, ny, nyaw, linear, angular = actuated_move(
+                ring_pose[i, 0],
+                ring_pose[i, 1],
+                ring_pose[i, 2],
+                driving,
+                moves[d, 0],
+                moves[d, 1],
+                motion,
+                noise_rng,
+                bumper,
+                polygons,
+                centres,
+                radii,
+            )
+        else:
+            hit, nx, ny, nyaw = move(
+                ring_pose[i, 0],
+                ring_pose[i, 1],
+                ring_pose[i, 2],
+                d,
+                moves,
+                bumper,
+                polygons,
+                centres,
+                radii,
+            )
+            linear, angular = moves[d, 0], moves[d, 1]
+        if hit:
+            driving[0], driving[1] = 0.0, 0.0
+        else:
+            driving[0], driving[1] = linear, angular
         counts[_DECISIONS] += 1
         goal_reached = False
         if hit:
@@ -220,7 +265,9 @@ def _walk(
             # Every point before c is confirmed, and c >= n - horizon: c is the target.
             j = c % width
             if record_bad:
-                _emit(out, rows, ring_pose[j], ring_dec[j], False, state[_EPISODE], c)
+                _emit(
+                    out, rows, ring_pose[j], ring_dec[j], False, state[_EPISODE], c, ring_arrive[j]
+                )
                 rows += 1
             counts[_BAD] += 1
             state[_N] = c
@@ -232,10 +279,12 @@ def _walk(
             k = n % width
             ring_pose[k, 0], ring_pose[k, 1], ring_pose[k, 2] = nx, ny, nyaw
             ring_tried[k] = 0
+            ring_arrive[k, 0], ring_arrive[k, 1] = linear, angular
             state[_N] = n
             if n - c > horizon:  # decisions c .. c + horizon all executed: c is good
+                w = c % width
                 _emit(
-                    out, rows, ring_pose[c % width], ring_dec[c % width], True, state[_EPISODE], c
+                    out, rows, ring_pose[w], ring_dec[w], True, state[_EPISODE], c, ring_arrive[w]
                 )
                 rows += 1
                 state[_GOOD] += 1
@@ -264,6 +313,8 @@ class UnsupervisedWalker:
         rng: every random draw (resets, choices) comes from it.
         rules: the labelling rules (the paper's by default).
         batch: records buffered per compiled call.
+        motion: wheel slip and actuation latency (none by default).
+        noise_rng: the generator slip is drawn from (needed when ``motion`` is on).
     """
 
     def __init__(
@@ -272,10 +323,19 @@ class UnsupervisedWalker:
         rng: np.random.Generator,
         rules: PaperRules | None = None,
         batch: int = 8192,
+        motion: MotionRealism | None = None,
+        noise_rng: np.random.Generator | None = None,
     ) -> None:
         self.arena = arena
         self.rng = rng
         self.rules = rules or PaperRules()
+        motion = motion or MotionRealism()
+        self._realistic = motion.active
+        self._motion = motion.kernel_array(arena.period_s)
+        self._noise_rng = noise_rng or np.random.default_rng(0)
+        if self._realistic and noise_rng is None:
+            raise ValueError("motion realism needs a noise_rng to draw slips from")
+        self._driving = np.zeros(2)
         width = self.rules.horizon + 2
         self._state = np.zeros(5, dtype=np.int64)
         self._state[_NEED_RESET] = 1
@@ -284,6 +344,7 @@ class UnsupervisedWalker:
         self._ring_pose = np.zeros((width, 3))
         self._ring_dec = np.zeros(width, dtype=np.int8)
         self._ring_tried = np.zeros(width, dtype=np.int64)
+        self._ring_arrive = np.zeros((width, 2))
         self._batch = batch
         self._no_trace = np.zeros((0, 6), dtype=np.int64)
 
@@ -301,6 +362,10 @@ class UnsupervisedWalker:
         a, r = self.arena, self.rules
         rows = _walk(
             self.rng,
+            self._noise_rng,
+            self._motion,
+            self._realistic,
+            self._driving,
             a.polygons,
             a.centres,
             a.radii,
@@ -319,6 +384,7 @@ class UnsupervisedWalker:
             self._ring_pose,
             self._ring_dec,
             self._ring_tried,
+            self._ring_arrive,
             *buffers,
             trace,
         )
@@ -333,6 +399,7 @@ class UnsupervisedWalker:
             np.empty(size, dtype=np.bool_),
             np.empty(size, dtype=np.int64),
             np.empty(size, dtype=np.int64),
+            np.empty((size, 2)),
         )
 
     def run(self, good: int, max_decisions: int | None = None) -> RawRecords:

@@ -51,6 +51,8 @@ class ArenaEnv(gym.Env):
         realism: sensor and motion realism, a :class:`~selfnav.sim.realism.Realism` or a
             profile name (``none``, ``urg04lx``, ``harsh``); drawn from the env's seeded
             generator.
+        deskew: observe each scan de-skewed from odometry (with a realism whose scans
+            take time, they are skewed along the robot's motion).
         render_mode: None or ``"rgb_array"`` (a top-down picture around the robot).
     """
 
@@ -68,6 +70,7 @@ class ArenaEnv(gym.Env):
         lidar: LidarConfig | None = None,
         render_mode: str | None = None,
         realism: Realism | str | None = None,
+        deskew: bool = False,
     ) -> None:
         if observation not in ("image2", "image1", "ranges"):
             raise ValueError(
@@ -88,7 +91,11 @@ class ArenaEnv(gym.Env):
             world = World.load(world)
         self.world = world if world is not None else World.generate(seed=world_seed)
         self.sim = Simulator(
-            self.world, lidar=lidar, goal_bearing_deg=goal_bearing_deg, realism=realism
+            self.world,
+            lidar=lidar,
+            goal_bearing_deg=goal_bearing_deg,
+            realism=realism,
+            deskew=deskew,
         )
         self.observation_kind = observation
         self.reward_kind = reward

@@ -76,10 +76,14 @@ def run_one(
     progress: bool = False,
     start: str = "random",
     realism: str = "none",
+    deskew: bool = False,
 ) -> RunResult:
     """One run of the protocol; builds its own simulator (with ``realism``, a profile
-    name of :class:`selfnav.sim.realism.Realism`) and controller."""
-    sim = Simulator(world, seed=seed, goal_bearing_deg=goal_bearing_deg, realism=realism)
+    name of :class:`selfnav.sim.realism.Realism`, its scans de-skewed with ``deskew``)
+    and controller."""
+    sim = Simulator(
+        world, seed=seed, goal_bearing_deg=goal_bearing_deg, realism=realism, deskew=deskew
+    )
     opts = dict(options)
     key = controller.strip().lower()
     if key in NEEDS_SIM:
@@ -103,9 +107,19 @@ def run_one(
 
 
 def _run_job(args: tuple) -> RunResult:
-    controller, options, world_dict, seed, decisions, goal, start, realism = args
+    controller, options, world_dict, seed, decisions, goal, start, realism, deskew = args
     world = World.from_dict(world_dict)
-    return run_one(controller, options, world, seed, decisions, goal, start=start, realism=realism)
+    return run_one(
+        controller,
+        options,
+        world,
+        seed,
+        decisions,
+        goal,
+        start=start,
+        realism=realism,
+        deskew=deskew,
+    )
 
 
 @dataclass
@@ -124,6 +138,7 @@ class Evaluation:
     start: str = "random"
     layouts: list[str] = field(default_factory=list)
     realism: str = "none"
+    deskew: bool = False
 
     def report(self) -> dict[str, Any]:
         """The figures as JSON: headline mean/std, totals, per-seed and unseen worlds."""
@@ -139,6 +154,8 @@ class Evaluation:
         }
         if self.realism != "none":  # absent for the perfect robot, as before realism existed
             out["realism"] = self.realism
+        if self.deskew:
+            out["deskew"] = True
         out.update(summarise([r.metrics for r in self.runs]))
         out["per_seed"] = [_per_run(r) for r in self.runs]
         if self.unseen:
@@ -228,6 +245,7 @@ def evaluate(
     layouts: list[str] | tuple[str, ...] = (),
     turn_worlds: bool = False,
     realism: str = "none",
+    deskew: bool = False,
 ) -> Evaluation:
     """Run the protocol for each seed on ``world`` (default arena) and on unseen worlds.
 
@@ -246,6 +264,8 @@ def evaluate(
             bearing (the given ``world`` too, when it was generated here).
         realism: a profile of :class:`selfnav.sim.realism.Realism` (``none``, ``urg04lx``,
             ``harsh``); seeded by each run's seed.
+        deskew: the controller sees each scan de-skewed from odometry (a profile
+            whose scans take time skews them along the robot's motion).
     """
     from selfnav.sim.realism import Realism
 
@@ -273,7 +293,7 @@ def evaluate(
             world = turn_to_goal(world, goal_bearing_deg)
     worlds = [world, *others]
     jobs = [
-        (controller, options, w.to_dict(), s, decisions, goal_bearing_deg, start, realism)
+        (controller, options, w.to_dict(), s, decisions, goal_bearing_deg, start, realism, deskew)
         for w in worlds
         for s in seed_list
     ]
@@ -284,9 +304,11 @@ def evaluate(
     else:
         results = []
         for job in jobs:
-            c, o, _, s, d, g, st, r = job
+            c, o, _, s, d, g, st, r, ds = job
             w = worlds[len(results) // len(seed_list)]
-            results.append(run_one(c, o, w, s, d, g, progress=progress, start=st, realism=r))
+            results.append(
+                run_one(c, o, w, s, d, g, progress=progress, start=st, realism=r, deskew=ds)
+            )
     k = len(seed_list)
     return Evaluation(
         controller=controller,
@@ -301,6 +323,7 @@ def evaluate(
         start=start,
         layouts=list(layouts),
         realism=realism,
+        deskew=deskew,
     )
 
 

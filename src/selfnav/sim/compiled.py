@@ -17,14 +17,9 @@ from numba import njit
 from numpy.typing import NDArray
 
 from selfnav.frames import goal_direction
-from selfnav.sim.collision import (
-    CIRCLE,
-    clearance,
-    first_contact,
-    first_contact_rectangle,
-    rectangle_clearance,
-)
-from selfnav.sim.kinematics import RobotConfig, advance_xyyaw
+from selfnav.sim.actuation import move_arc
+from selfnav.sim.collision import CIRCLE, clearance, rectangle_clearance
+from selfnav.sim.kinematics import RobotConfig
 from selfnav.sim.simulator import GOAL_MARGIN_M
 from selfnav.sim.world import World
 
@@ -45,6 +40,7 @@ class Arena:
         bounds: ``[width_m, length_m]`` of the arena.
         goal: ``[east, north, limit_m]``: the goal axis and the projection on it past
             which the robot has reached the goal end (as the simulator decides it).
+        period_s: how long one move lasts, seconds (latency is a fraction of it).
     """
 
     polygons: NDArray[np.float64]
@@ -55,6 +51,7 @@ class Arena:
     zones: NDArray[np.float64]
     bounds: NDArray[np.float64]
     goal: NDArray[np.float64]
+    period_s: float
 
     @classmethod
     def build(
@@ -86,26 +83,16 @@ class Arena:
             zones.reshape(-1, 3),
             np.array([world.width, world.length], dtype=np.float64),
             np.array([gx, gy, limit], dtype=np.float64),
+            robot.decision_period_s,
         )
 
 
 @njit(cache=True)
 def move(x, y, yaw, decision, moves, bumper, polygons, centres, radii):  # pragma: no cover
     """Drive one decision's arc as ``sweep_many`` does: ``(collided, x, y, yaw)`` after it."""
-    linear, angular = moves[decision, 0], moves[decision, 1]
-    if bumper[0] == CIRCLE:
-        contact = first_contact(x, y, yaw, linear, angular, bumper[1], polygons, centres, radii)
-        hit = contact <= linear
-    else:
-        contact = first_contact_rectangle(
-            x, y, yaw, linear, angular, bumper[2], bumper[3], polygons, centres, radii
-        )
-        hit = contact < math.inf
-    fraction = 1.0
-    if hit:
-        fraction = contact / linear if linear > 0.0 else 0.0
-    nx, ny, nyaw = advance_xyyaw(x, y, yaw, linear, angular, fraction)
-    return hit, nx, ny, nyaw
+    return move_arc(
+        x, y, yaw, moves[decision, 0], moves[decision, 1], bumper, polygons, centres, radii
+    )
 
 
 @njit(cache=True)

@@ -165,7 +165,7 @@ def _cast_polygon(
 
 
 @njit(cache=True)
-def _encode(out, max_range, min_range):  # pragma: no cover - compiled
+def encode(out, max_range, min_range):  # pragma: no cover - compiled
     """REP 117: beyond range ``+inf``, closer than the minimum ``-inf``."""
     for i in range(out.shape[0]):
         if out[i] > max_range:
@@ -204,7 +204,107 @@ def cast_scan(
             out,
             False,
         )
-    _encode(out, max_range, min_range)
+    encode(out, max_range, min_range)
+
+
+@njit(cache=True)
+def grid_candidates(x, y, reach, centres, radii, meta, start, items, spans):  # pragma: no cover
+    """Polygons whose bounding circle comes within ``reach`` of (x, y), nearest first.
+
+    Only the grid cells within ``reach`` are visited (any polygon a beam meets within
+    range has a point within range, so its bounding box, and so one of its cells,
+    lies in the query square). Returns the polygon indices, sorted by the near side
+    of their bounding circles.
+    """
+    x0, y0, cell, cols, rows = meta[0], meta[1], meta[2], int(meta[3]), int(meta[4])
+    qi0 = max(0, int(math.floor((x - reach - x0) / cell)))
+    qj0 = max(0, int(math.floor((y - reach - y0) / cell)))
+    qi1 = min(cols - 1, int(math.floor((x + reach - x0) / cell)))
+    qj1 = min(rows - 1, int(math.floor((y + reach - y0) / cell)))
+    n_cells = max(0, qi1 - qi0 + 1) * max(0, qj1 - qj0 + 1)
+    bound = 0
+    for j in range(qj0, qj1 + 1):
+        bound += start[j * cols + qi1 + 1] - start[j * cols + qi0] if n_cells else 0
+    cand = np.empty(bound, dtype=np.int64)
+    near = np.empty(bound)
+    m = 0
+    for j in range(qj0, qj1 + 1):
+        for i in range(qi0, qi1 + 1):
+            c = j * cols + i
+            for q in range(start[c], start[c + 1]):
+                k = items[q]
+                # Once per polygon: in the first cell where its span meets the query's.
+                if i != max(spans[k, 0], qi0) or j != max(spans[k, 1], qj0):
+                    continue
+                dx, dy = centres[k, 0] - x, centres[k, 1] - y
+                far = reach + radii[k]
+                dd = dx * dx + dy * dy
+                if dd > far * far:
+                    continue
+                cand[m] = k
+                near[m] = math.sqrt(dd) - radii[k]
+                m += 1
+    return cand[np.argsort(near[:m])]
+
+
+@njit(cache=True)
+def cast_candidates(
+    x,
+    y,
+    yaw,
+    cand,
+    cos_b,
+    sin_b,
+    angle_min,
+    inc,
+    fov_lo,
+    fov_hi,
+    max_range,
+    polygons,
+    centres,
+    radii,
+    out,
+):  # pragma: no cover - compiled
+    """Lower ``out`` (beams whose angles lie in [fov_lo, fov_hi]) by the polygons ``cand``.
+
+    A polygon whose bounding circle's cone holds no beam of [fov_lo, fov_hi], or only
+    beams that already hit something nearer than the circle, cannot lower any range
+    and is skipped (exact: the ranges are those of casting every polygon).
+    """
+    cyaw, syaw = math.cos(yaw), math.sin(yaw)
+    for k in cand:
+        dx, dy = centres[k, 0] - x, centres[k, 1] - y
+        d = math.sqrt(dx * dx + dy * dy) - radii[k]
+        if d > 0.0:  # the robot is outside the bounding circle: its cone is known
+            theta = math.atan2(-syaw * dx + cyaw * dy, cyaw * dx + syaw * dy)
+            half = math.asin(min(1.0, radii[k] / (d + radii[k]))) + 1e-9
+            lo, hi = theta - half, theta + half
+            # The cone, and its part wrapped past +-pi, against the field of view.
+            seen = False
+            for shift in (0.0, -_TWO_PI, _TWO_PI):
+                a, b = max(lo + shift, fov_lo), min(hi + shift, fov_hi)
+                if a <= b and not _occluded(a, b, angle_min, inc, d - 1e-9, out):
+                    seen = True
+                    break
+            if not seen:
+                continue
+        _cast_polygon(
+            k,
+            x,
+            y,
+            cyaw,
+            syaw,
+            cos_b,
+            sin_b,
+            angle_min,
+            inc,
+            max_range,
+            polygons,
+            centres,
+            radii,
+            out,
+            True,
+        )
 
 
 @njit(cache=True)
@@ -230,83 +330,32 @@ def cast_scan_grid(
     """:func:`cast_scan` for many obstacles: the same ranges, bit for bit, much sooner.
 
     Three exact culls, so that a scan's cost follows what the robot can see rather
-    than the size of the building:
-
-    * only polygons listed in the grid cells within ``max_range`` are candidates
-      (any polygon a beam meets within range has a point within range, so its
-      bounding box, and so one of its cells, lies in the query square);
-    * candidates are cast nearest first (by the near side of the bounding circle);
-    * a polygon whose bounding circle's cone holds no beam of the field of view,
-      or only beams that already hit something nearer than the circle, cannot
-      lower any range and is skipped.
+    than the size of the building: only the polygons of the grid cells within
+    ``max_range`` are candidates (:func:`grid_candidates`), cast nearest first, and
+    one that cannot lower any range is skipped (:func:`cast_candidates`).
     """
     for i in range(out.shape[0]):
         out[i] = math.inf
-    cyaw, syaw = math.cos(yaw), math.sin(yaw)
-    x0, y0, cell, cols, rows = meta[0], meta[1], meta[2], int(meta[3]), int(meta[4])
-    qi0 = max(0, int(math.floor((x - max_range - x0) / cell)))
-    qj0 = max(0, int(math.floor((y - max_range - y0) / cell)))
-    qi1 = min(cols - 1, int(math.floor((x + max_range - x0) / cell)))
-    qj1 = min(rows - 1, int(math.floor((y + max_range - y0) / cell)))
-    n_cells = max(0, qi1 - qi0 + 1) * max(0, qj1 - qj0 + 1)
-    bound = 0
-    for j in range(qj0, qj1 + 1):
-        bound += start[j * cols + qi1 + 1] - start[j * cols + qi0] if n_cells else 0
-    cand = np.empty(bound, dtype=np.int64)
-    near = np.empty(bound)
-    m = 0
-    for j in range(qj0, qj1 + 1):
-        for i in range(qi0, qi1 + 1):
-            c = j * cols + i
-            for q in range(start[c], start[c + 1]):
-                k = items[q]
-                # Once per polygon: in the first cell where its span meets the query's.
-                if i != max(spans[k, 0], qi0) or j != max(spans[k, 1], qj0):
-                    continue
-                dx, dy = centres[k, 0] - x, centres[k, 1] - y
-                reach = max_range + radii[k]
-                dd = dx * dx + dy * dy
-                if dd > reach * reach:
-                    continue
-                cand[m] = k
-                near[m] = math.sqrt(dd) - radii[k]
-                m += 1
+    cand = grid_candidates(x, y, max_range, centres, radii, meta, start, items, spans)
     half_fov = -angle_min + inc
-    for q in np.argsort(near[:m]):
-        k = cand[q]
-        d = near[q]
-        if d > 0.0:  # the robot is outside the bounding circle: its cone is known
-            wx, wy = centres[k, 0] - x, centres[k, 1] - y
-            theta = math.atan2(-syaw * wx + cyaw * wy, cyaw * wx + syaw * wy)
-            half = math.asin(min(1.0, radii[k] / (d + radii[k]))) + 1e-9
-            lo, hi = theta - half, theta + half
-            # The cone, and its part wrapped past +-pi, against the field of view.
-            seen = False
-            for shift in (0.0, -_TWO_PI, _TWO_PI):
-                a, b = max(lo + shift, -half_fov), min(hi + shift, half_fov)
-                if a <= b and not _occluded(a, b, angle_min, inc, d - 1e-9, out):
-                    seen = True
-                    break
-            if not seen:
-                continue
-        _cast_polygon(
-            k,
-            x,
-            y,
-            cyaw,
-            syaw,
-            cos_b,
-            sin_b,
-            angle_min,
-            inc,
-            max_range,
-            polygons,
-            centres,
-            radii,
-            out,
-            True,
-        )
-    _encode(out, max_range, min_range)
+    cast_candidates(
+        x,
+        y,
+        yaw,
+        cand,
+        cos_b,
+        sin_b,
+        angle_min,
+        inc,
+        -half_fov,
+        half_fov,
+        max_range,
+        polygons,
+        centres,
+        radii,
+        out,
+    )
+    encode(out, max_range, min_range)
 
 
 @njit(cache=True)

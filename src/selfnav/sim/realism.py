@@ -19,10 +19,14 @@ Defaults and the named profiles (``none``, ``urg04lx``, ``harsh``):
   sin(x k) cos(y k)`` that is the same every time the robot passes a point;
 * **motion**: per-move wheel slip as Gaussian errors on a move's arc length
   (a fraction of it) and heading change; the swept collision check drives the
-  slipped arc, so contact stays exact.
-
-Not modelled yet (see the CHANGELOG): scan skew while moving and its de-skewing,
-and actuation latency.
+  slipped arc, so contact stays exact;
+* **scan skew** (:mod:`selfnav.sim.skew`): a URG-04LX scan takes 100 ms
+  (datasheet: 100 ms/scan), and the robot keeps moving meanwhile, so each beam
+  leaves from a different pose along the last move; de-skewing from odometry is an
+  option of the controller input;
+* **actuation latency**: a new command reaches the wheels ``latency_ms`` late, and
+  until then the previous command goes on (a stopped robot stays stopped); the
+  swept check drives both pieces.
 """
 
 from __future__ import annotations
@@ -66,6 +70,7 @@ class LidarRealism:
             minimum range and its true range (or ``max_range_m`` if it saw nothing).
         urg_beams: cast the URG-04LX's own 683 beams and resample them onto the
             configured beams by nearest angle.
+        scan_time_ms: how long one scan takes, beam 0 first (0: instantaneous, no skew).
     """
 
     noise: bool = False
@@ -75,11 +80,13 @@ class LidarRealism:
     dropout_prob: float = 0.0
     spurious_prob: float = 0.0
     urg_beams: bool = False
+    scan_time_ms: float = 0.0
 
     def __post_init__(self) -> None:
         _check(
             self,
             {
+                "scan_time_ms": (0, 1000),
                 "near_sigma_m": (0, 1),
                 "near_limit_m": (0, 100),
                 "far_sigma_fraction": (0, 1),
@@ -90,7 +97,13 @@ class LidarRealism:
 
     @property
     def active(self) -> bool:
-        return self.noise or self.dropout_prob > 0 or self.spurious_prob > 0 or self.urg_beams
+        return (
+            self.noise
+            or self.dropout_prob > 0
+            or self.spurious_prob > 0
+            or self.urg_beams
+            or self.scan_time_ms > 0
+        )
 
 
 @dataclass(frozen=True)
@@ -130,22 +143,39 @@ class CompassRealism:
 
 @dataclass(frozen=True)
 class MotionRealism:
-    """Wheel slip: each move's arc length and heading change come out a little wrong.
+    """Wheel slip and actuation latency.
 
     Attributes:
         arc_sigma_fraction: 1-sigma error of a move's arc length, as a fraction of it.
         heading_sigma_deg: 1-sigma error of a move's heading change, degrees.
+        latency_ms: how late a command reaches the wheels; the previous command
+            drives on for that long (at most 1000 ms, under one 3.2 s move).
     """
 
     arc_sigma_fraction: float = 0.0
     heading_sigma_deg: float = 0.0
+    latency_ms: float = 0.0
 
     def __post_init__(self) -> None:
-        _check(self, {"arc_sigma_fraction": (0, 0.5), "heading_sigma_deg": (0, 90)})
+        _check(
+            self,
+            {"arc_sigma_fraction": (0, 0.5), "heading_sigma_deg": (0, 90), "latency_ms": (0, 1000)},
+        )
 
     @property
     def active(self) -> bool:
-        return self.arc_sigma_fraction > 0 or self.heading_sigma_deg > 0
+        return self.arc_sigma_fraction > 0 or self.heading_sigma_deg > 0 or self.latency_ms > 0
+
+    def kernel_array(self, period_s: float) -> NDArray[np.float64]:
+        """``[arc_sigma, heading_sigma_rad, latency_fraction]`` for the compiled walkers,
+        the latency as a fraction of a move lasting ``period_s``."""
+        return np.array(
+            [
+                self.arc_sigma_fraction,
+                math.radians(self.heading_sigma_deg),
+                self.latency_ms / 1000.0 / period_s,
+            ]
+        )
 
 
 @dataclass(frozen=True)
@@ -176,9 +206,15 @@ class Realism:
         if name == "urg04lx":
             return cls(
                 "urg04lx",
-                LidarRealism(noise=True, dropout_prob=0.005, spurious_prob=0.001, urg_beams=True),
+                LidarRealism(
+                    noise=True,
+                    dropout_prob=0.005,
+                    spurious_prob=0.001,
+                    urg_beams=True,
+                    scan_time_ms=100.0,
+                ),
                 CompassRealism(noise_std_deg=1.5, bias_deg=2.0, disturbance_deg=5.0),
-                MotionRealism(arc_sigma_fraction=0.02, heading_sigma_deg=1.0),
+                MotionRealism(arc_sigma_fraction=0.02, heading_sigma_deg=1.0, latency_ms=50.0),
             )
         if name == "harsh":
             return cls(
@@ -190,11 +226,12 @@ class Realism:
                     dropout_prob=0.03,
                     spurious_prob=0.01,
                     urg_beams=True,
+                    scan_time_ms=100.0,
                 ),
                 CompassRealism(
                     noise_std_deg=4.0, bias_deg=8.0, disturbance_deg=15.0, disturbance_decay_m=1.0
                 ),
-                MotionRealism(arc_sigma_fraction=0.05, heading_sigma_deg=3.0),
+                MotionRealism(arc_sigma_fraction=0.05, heading_sigma_deg=3.0, latency_ms=200.0),
             )
         raise ValueError(f"unknown realism profile {name!r}: expected one of {', '.join(PROFILES)}")
 
@@ -233,37 +270,76 @@ def nearest_beams(source: LidarConfig, target: LidarConfig) -> NDArray[np.intp]:
     return np.clip(index, 0, source.beams - 1).astype(np.intp)
 
 
+def bernoulli_positions(n: int, p: float, rng: np.random.Generator) -> NDArray[np.intp]:
+    """Indices in ``0..n-1`` each chosen independently with chance ``p``.
+
+    Drawn as a Bernoulli process by its geometric gaps, so a rare event over
+    millions of beams costs draws for the events, not for every beam.
+    """
+    if p <= 0 or n == 0:
+        return np.empty(0, dtype=np.intp)
+    if p >= 0.2:
+        return np.flatnonzero(rng.random(n) < p)
+    expected = n * p
+    parts, end = [], -1
+    while end < n - 1:
+        gaps = rng.geometric(p, size=int(expected + 6 * math.sqrt(expected) + 16))
+        positions = end + np.cumsum(gaps)
+        parts.append(positions)
+        end = int(positions[-1])
+    every = np.concatenate(parts)
+    return every[every < n].astype(np.intp)
+
+
 def range_errors(
     ranges: NDArray[np.float64], config: LidarRealism, lidar: LidarConfig, rng: np.random.Generator
 ) -> NDArray[np.float64]:
-    """Noise, spurious short returns and dropouts, in place, REP 117 kept."""
+    """Noise, spurious short returns and dropouts (in place when ``ranges`` is
+    contiguous), REP 117 kept."""
+    ranges = np.ascontiguousarray(ranges)
     if config.noise:
         finite = np.isfinite(ranges)
         r = ranges[finite]
         sigma = np.where(
             r <= config.near_limit_m, config.near_sigma_m, config.far_sigma_fraction * r
         )
-        r = r + rng.normal(0.0, 1.0, size=r.shape) * sigma
-        r = np.where(r > lidar.max_range_m, np.inf, np.where(r < lidar.min_range_m, -np.inf, r))
+        r += rng.standard_normal(r.shape, dtype=np.float32) * sigma
+        r[r > lidar.max_range_m] = np.inf
+        r[r < lidar.min_range_m] = -np.inf
         ranges[finite] = r
+    flat = ranges.reshape(-1)
     if config.spurious_prob > 0:
-        hit = rng.random(ranges.shape) < config.spurious_prob
-        top = np.where(np.isfinite(ranges), ranges, lidar.max_range_m)
-        fraction = rng.random(ranges.shape)
-        short = lidar.min_range_m + fraction * np.maximum(top - lidar.min_range_m, 0.0)
-        ranges[hit] = short[hit]
+        hit = bernoulli_positions(flat.size, config.spurious_prob, rng)
+        top = np.where(np.isfinite(flat[hit]), flat[hit], lidar.max_range_m)
+        fraction = rng.random(hit.size)
+        flat[hit] = lidar.min_range_m + fraction * np.maximum(top - lidar.min_range_m, 0.0)
     if config.dropout_prob > 0:
-        ranges[rng.random(ranges.shape) < config.dropout_prob] = np.nan
+        flat[bernoulli_positions(flat.size, config.dropout_prob, rng)] = np.nan
     return ranges
 
 
-def disturbance_deg(config: CompassRealism, x: float, y: float, clearance_m: float) -> float:
-    """The position-dependent heading error near obstacles, degrees."""
+def disturbance_deg(config: CompassRealism, x, y, clearance_m):
+    """The position-dependent heading error near obstacles, degrees (scalars or arrays)."""
     if config.disturbance_deg <= 0:
         return 0.0
     k = 2.0 * math.pi / config.disturbance_wavelength_m
-    fade = math.exp(-max(clearance_m, 0.0) / config.disturbance_decay_m)
-    return config.disturbance_deg * fade * math.sin(k * x + 0.7) * math.cos(k * y + 0.3)
+    fade = np.exp(-np.maximum(clearance_m, 0.0) / config.disturbance_decay_m)
+    return config.disturbance_deg * fade * np.sin(k * x + 0.7) * np.cos(k * y + 0.3)
+
+
+def compass_errors_deg(
+    config: CompassRealism,
+    points: NDArray[np.float64],
+    clearance_m: NDArray[np.float64],
+    rng: np.random.Generator,
+) -> NDArray[np.float64]:
+    """Heading errors (n,) of readings at points (n, 2): bias, noise and disturbance."""
+    error = np.full(len(points), float(config.bias_deg))
+    if config.noise_std_deg > 0:
+        error += rng.normal(0.0, config.noise_std_deg, size=len(points))
+    if config.disturbance_deg > 0:
+        error += disturbance_deg(config, points[:, 0], points[:, 1], clearance_m)
+    return error
 
 
 def slipped(

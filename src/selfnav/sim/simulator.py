@@ -20,15 +20,10 @@ from selfnav.sim.collision import rectangle_clearance, sweep_many
 from selfnav.sim.compass import CompassConfig, read_bearing_deg
 from selfnav.sim.kinematics import RobotConfig
 from selfnav.sim.lidar import Lidar, LidarConfig
-from selfnav.sim.realism import (
-    Realism,
-    disturbance_deg,
-    nearest_beams,
-    range_errors,
-    slipped,
-    urg_config,
-)
+from selfnav.sim.real_lidar import RealLidar
+from selfnav.sim.realism import Realism, disturbance_deg, slipped
 from selfnav.sim.shapes import WorldError
+from selfnav.sim.skew import deskew
 from selfnav.sim.usability import check_usable, zone_room
 from selfnav.sim.world import World
 
@@ -63,7 +58,10 @@ class Simulator:
     ``realism`` (a :class:`~selfnav.sim.realism.Realism` or a profile name: ``none``,
     ``urg04lx``, ``harsh``) makes :meth:`scan`, :meth:`bearing_deg` and :meth:`step`
     behave like a real robot's; the batch forms :meth:`step_many` stay exact, and
-    :meth:`scan_many` applies the lidar part.
+    :meth:`scan_many` applies the lidar part (as from a robot standing still).
+    With a scan that takes time (``scan_time_ms``), :meth:`scan` is skewed along the
+    command the robot was driving; ``deskew`` undoes that from odometry (the
+    commanded arc) before the scan is returned, as a controller's input would be.
     """
 
     def __init__(
@@ -77,6 +75,7 @@ class Simulator:
         goal_bearing_deg: float = 0.0,
         goal_margin_m: float = GOAL_MARGIN_M,
         realism: Realism | str | None = None,
+        deskew: bool = False,
     ) -> None:
         if not math.isfinite(goal_bearing_deg):
             raise ValueError(f"goal_bearing_deg must be finite, got {goal_bearing_deg!r}")
@@ -85,12 +84,11 @@ class Simulator:
         self._bumper = self.robot.bumper_array()
         self.lidar = Lidar(world.obstacles, lidar)
         self.realism = Realism.parse(realism)
-        if self.realism.lidar.urg_beams:
-            urg = urg_config(self.lidar.config)
-            self._urg: Lidar | None = Lidar(world.obstacles, urg)
-            self._urg_index = nearest_beams(urg, self.lidar.config)
-        else:
-            self._urg = None
+        self._real = RealLidar(self.lidar, self.realism.lidar, self.robot.decision_period_s)
+        self.deskew = bool(deskew)
+        # The command driving the wheels (slipped) and what odometry measures of it.
+        self._driving = np.zeros(2)
+        self._odometry = np.zeros(2)
         self.compass = compass or CompassConfig()
         self.goal_bearing_deg = float(goal_bearing_deg)
         self.goal_margin_m = goal_margin_m
@@ -127,7 +125,7 @@ class Simulator:
         error = c.bias_deg + (self.rng.normal(0.0, c.noise_std_deg) if c.noise_std_deg else 0.0)
         if c.disturbance_deg > 0:
             clearance = float(self.world.clearance(np.array([[p.x, p.y]]))[0])
-            error += disturbance_deg(c, p.x, p.y, clearance)
+            error += float(disturbance_deg(c, p.x, p.y, clearance))
         return (bearing + error) % 360.0
 
     def fits(self, pose: Pose) -> bool:
@@ -155,6 +153,7 @@ class Simulator:
         A random reset picks a zone uniformly, a point uniformly inside its disk
         where the bumper fits, and a yaw uniformly in [-pi, pi).
         """
+        self._driving, self._odometry = np.zeros(2), np.zeros(2)
         if pose is not None:
             self._pose = self._checked(pose)
             return self._pose
@@ -178,19 +177,19 @@ class Simulator:
         p = self._pose
         if not self.realism.lidar.active:
             return self.lidar.scan(p.x, p.y, p.yaw, self.rng)
-        return self.scan_many([[p.x, p.y, p.yaw]])[0]
+        ranges = self._real.scan_many(np.array([[p.x, p.y, p.yaw]]), self.rng, self._driving[None])
+        if not self.deskew:
+            return ranges[0]
+        period = self.robot.decision_period_s
+        odometry = (float(self._odometry[0]), float(self._odometry[1]))
+        return deskew(ranges[0], self.lidar.config, odometry, self._real.scan_time_s, period)
 
     def scan_many(self, poses: ArrayLike) -> NDArray[np.float64]:
         """Scans (n, beams) from poses (n, 3) ``[x, y, yaw]``; the robot does not move."""
         poses = np.asarray(poses, dtype=np.float64)
         if not self.realism.lidar.active:
             return self.lidar.scan_many(poses, self.rng)
-        if self._urg is not None:
-            ranges = self._urg.scan_many(poses)[:, self._urg_index]
-            ranges = self.lidar.add_noise(np.ascontiguousarray(ranges), self.rng)
-        else:
-            ranges = self.lidar.scan_many(poses, self.rng)
-        return range_errors(ranges, self.realism.lidar, self.lidar.config, self.rng)
+        return self._real.scan_many(poses, self.rng)
 
     # -- motion --------------------------------------------------------------
     def at_goal(self, pose: Pose) -> bool:
@@ -199,15 +198,26 @@ class Simulator:
         return gx * pose.x + gy * pose.y >= self._goal_limit
 
     def step(self, decision: Decision | int | str) -> StepResult:
-        """Drive one decision's arc; stop at the first contact if there is one."""
+        """Drive one decision's arc; stop at the first contact if there is one.
+
+        With actuation latency the previous command drives the move's first
+        ``latency`` and this one the rest; both pieces are swept.
+        """
         decision = Decision.parse(decision)
         start = self._pose
-        move = slipped(self._moves[int(decision)], self.realism.motion, self.rng)
-        ends, hit, travelled = self._sweep(start.as_array()[None], move[None])
-        self._pose = Pose.from_array(ends[0])
-        return StepResult(
-            decision, start, self._pose, bool(hit[0]), float(travelled[0]), self.at_goal(self._pose)
-        )
+        nominal = self._moves[int(decision)]
+        move = slipped(nominal, self.realism.motion, self.rng)
+        late = self.realism.motion.latency_ms / 1000.0 / self.robot.decision_period_s
+        pieces = [move] if late == 0 else [self._driving * late, move * (1.0 - late)]
+        pose, hit, travelled = start.as_array()[None], False, 0.0
+        for piece in pieces:
+            ends, hits, lengths = self._sweep(pose, piece[None])
+            pose, hit, travelled = ends, bool(hits[0]), travelled + float(lengths[0])
+            if hit:
+                break
+        self._pose = Pose.from_array(pose[0])
+        self._driving, self._odometry = (np.zeros(2), np.zeros(2)) if hit else (move, nominal)
+        return StepResult(decision, start, self._pose, hit, travelled, self.at_goal(self._pose))
 
     def _sweep(self, poses: NDArray, moves: NDArray):
         o = self.world.obstacles

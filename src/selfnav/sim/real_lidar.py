@@ -1,0 +1,66 @@
+"""A lidar as a real scanner sees: its beam pattern, skew while moving, range errors.
+
+One place for the order the lidar realism is applied in, so the simulator and the
+collectors scan alike: cast (the URG-04LX's own beams when asked, skewed along
+the motion when the scan takes time), resample onto the configured beams, the
+plain lidar's own noise model, then :func:`selfnav.sim.realism.range_errors`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from selfnav.sim.lidar import Lidar, LidarConfig
+from selfnav.sim.obstacles import Obstacles
+from selfnav.sim.realism import LidarRealism, nearest_beams, range_errors, urg_config
+from selfnav.sim.skew import skewed_scans
+
+
+class RealLidar:
+    """Scans with lidar realism applied; every draw comes from the caller's generator.
+
+    Args:
+        lidar: the configured (ideal) lidar, whose beams the scans come out on.
+        realism: the lidar realism.
+        period_s: how long a move lasts (velocities are per move).
+    """
+
+    def __init__(self, lidar: Lidar, realism: LidarRealism, period_s: float) -> None:
+        self.lidar = lidar
+        self.realism = realism
+        self.period_s = period_s
+        self._cast = lidar
+        self._index: NDArray[np.intp] | None = None
+        if realism.urg_beams:
+            urg = urg_config(lidar.config)
+            self._cast = Lidar(lidar.obstacles, urg)
+            self._index = nearest_beams(urg, lidar.config)
+
+    @classmethod
+    def build(
+        cls, obstacles: Obstacles, config: LidarConfig, realism: LidarRealism, period_s: float
+    ) -> RealLidar:
+        return cls(Lidar(obstacles, config), realism, period_s)
+
+    @property
+    def scan_time_s(self) -> float:
+        return self.realism.scan_time_ms / 1000.0
+
+    def scan_many(
+        self,
+        poses: NDArray[np.float64],
+        rng: np.random.Generator,
+        velocity: NDArray[np.float64] | None = None,
+    ) -> NDArray[np.float64]:
+        """Scans (n, beams) ending at poses (n, 3), taken while driving ``velocity``
+        (n, 2) ``[linear_m, angular_rad]`` per move (None: standing still)."""
+        poses = np.ascontiguousarray(poses, dtype=np.float64)
+        if velocity is not None and self.scan_time_s > 0:
+            ranges = skewed_scans(self._cast, poses, velocity, self.scan_time_s, self.period_s)
+        else:
+            ranges = self._cast.scan_many(poses)
+        if self._index is not None:
+            ranges = np.ascontiguousarray(ranges[:, self._index])
+        ranges = self.lidar.add_noise(ranges, rng)
+        return range_errors(ranges, self.realism, self.lidar.config, rng)

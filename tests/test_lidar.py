@@ -383,3 +383,18 @@ def test_mirroring_the_world_reverses_the_beam_order(boxes, pose):
     mirrored = small_world([(SIDE - bx, by, w, h, -byaw) for bx, by, w, h, byaw in boxes])
     ranges = scan(mirrored, SIDE - x, y, math.pi - yaw)[::-1]
     assert_ranges_close(ranges, scan(world, x, y, yaw), mask)
+
+
+def test_the_culling_atan2_stays_within_its_bound():
+    """The caster's exactness rests on this bound: every angle it culls by is widened by it."""
+    from selfnav.sim.lidar import _ATAN_BOUND, _cull_atan2
+
+    rng = np.random.default_rng(0)
+    angle = rng.uniform(-np.pi, np.pi, 20000)
+    radius = rng.uniform(1e-6, 50.0, angle.size)
+    xs, ys = radius * np.cos(angle), radius * np.sin(angle)
+    axes = [(0.0, 1.0), (1.0, 0.0), (0.0, -1.0), (-1.0, 0.0), (-1.0, -0.0), (1.0, 1.0)]
+    gaps = [_cull_atan2(y, x) - math.atan2(y, x) for x, y in [*zip(xs, ys, strict=True), *axes]]
+    # -0.0 gives +pi where atan2 gives -pi: the same direction, as the caster wraps it.
+    worst = max(abs((g + math.pi) % (2 * math.pi) - math.pi) for g in gaps)
+    assert worst < _ATAN_BOUND / 4

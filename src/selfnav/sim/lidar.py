@@ -19,10 +19,12 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from selfnav.sim.geometry import point_segment_distance
 from selfnav.sim.obstacles import Obstacles
 
 _TWO_PI = 2.0 * math.pi
+#: Bound on :func:`_cull_atan2`'s error, radians (it is 1.15e-5): every angle it gives
+#: is widened by this, so a cull it decides is as exact as one from ``math.atan2``.
+_ATAN_BOUND = 5e-5
 
 
 @dataclass(frozen=True)
@@ -77,20 +79,76 @@ class LidarConfig:
 
 
 @njit(cache=True)
-def _cast_run(lo, hi, ax, ay, ex, ey, cos_b, sin_b, angle_min, inc, out):  # pragma: no cover
-    """Intersect beams whose angles lie in [lo, hi] with the edge a + u e (robot frame)."""
+def _cast_run(lo, hi, ax, ay, ex, ey, cos_b, sin_b, angle_min, inc, skip, out):  # pragma: no cover
+    """Intersect beams whose angles lie in [lo, hi] with the edge a + u e (robot frame).
+
+    A beam already nearer than ``skip`` (a bound below the edge's nearest point) is
+    passed over: the edge cannot lower it, so the ranges are those without the skip.
+    """
     n = out.shape[0]
     i0 = max(0, int(math.floor((lo - angle_min) / inc)))
     i1 = min(n - 1, int(math.ceil((hi - angle_min) / inc)))
     for i in range(i0, i1 + 1):
+        if out[i] < skip:
+            continue
         dx, dy = cos_b[i], sin_b[i]
         denom = dx * ey - dy * ex
         if abs(denom) < 1e-15:
             continue
         t = (ax * ey - ay * ex) / denom
+        if not 0.0 < t < out[i]:  # u is needed only for a nearer hit
+            continue
         u = (ax * dy - ay * dx) / denom
-        if -1e-12 <= u <= 1.0 + 1e-12 and 0.0 < t < out[i]:
+        if -1e-12 <= u <= 1.0 + 1e-12:
             out[i] = t
+
+
+@njit(cache=True)
+def _cull_atan2(y, x):  # pragma: no cover - compiled
+    """``atan2(y, x)`` within ``_ATAN_BOUND``, several times sooner than libm's.
+
+    Only for deciding which beams to test and what to skip; ranges come from the
+    exact intersection alone. A degree-9 odd polynomial on [0, 1], by octant.
+    """
+    ax, ay = abs(x), abs(y)
+    big, small = max(ax, ay), min(ax, ay)
+    if big == 0.0:
+        return 0.0
+    a = small / big
+    s = a * a
+    r = a * (0.9998660 + s * (-0.3302995 + s * (0.1801410 + s * (-0.0851330 + s * 0.0208351))))
+    if ay > ax:
+        r = 0.5 * math.pi - r
+    if x < 0.0:
+        r = math.pi - r
+    return -r if y < 0.0 else r
+
+
+@njit(cache=True)
+def _wrap_span(span):  # pragma: no cover - compiled
+    """``pi - (pi - span) % 2 pi`` for span in (-2 pi, 2 pi), bit for bit, without fmod.
+
+    Both subtractions of 2 pi are exact (Sterbenz), as fmod's result is; adding 2 pi
+    to a negative value is what Python's ``%`` does after fmod.
+    """
+    v = math.pi - span
+    if v >= _TWO_PI:
+        v -= _TWO_PI
+    elif v < 0.0:
+        v += _TWO_PI
+    return math.pi - v
+
+
+@njit(cache=True)
+def _nearest_on_edge(ax, ay, bx, by):  # pragma: no cover - compiled
+    """Distance from the origin to the segment a-b (robot frame), for culling only."""
+    ex, ey = bx - ax, by - ay
+    length2 = ex * ex + ey * ey
+    t = 0.0
+    if length2 > 0.0:
+        t = min(1.0, max(0.0, -(ax * ex + ay * ey) / length2))
+    px, py = ax + t * ex, ay + t * ey
+    return math.sqrt(px * px + py * py)
 
 
 @njit(cache=True)
@@ -118,50 +176,70 @@ def _cast_polygon(
     inc,
     max_range,
     polygons,
-    centres,
-    radii,
     out,
     cull,
 ):  # pragma: no cover - compiled
     """Lower ``out`` where a beam from (x, y) meets polygon ``k`` (robot frame via cyaw, syaw).
 
-    With ``cull``, an edge whose every beam already hit something nearer than the
-    edge's nearest point is skipped (it cannot lower any range).
+    Each vertex is carried into the robot frame once. With ``cull``, an edge whose
+    every beam already hit something nearer than the edge's nearest point is skipped,
+    and so is each such beam of a cast edge (neither can lower any range).
     """
-    if math.hypot(centres[k, 0] - x, centres[k, 1] - y) - radii[k] > max_range:
-        return
+    wx, wy = polygons[k, 0, 0] - x, polygons[k, 0, 1] - y
+    fx, fy = cyaw * wx + syaw * wy, -syaw * wx + cyaw * wy
+    ax, ay = fx, fy
     for e in range(4):
-        wx, wy = polygons[k, e, 0] - x, polygons[k, e, 1] - y
-        ax, ay = cyaw * wx + syaw * wy, -syaw * wx + cyaw * wy
-        wx, wy = polygons[k, (e + 1) % 4, 0] - x, polygons[k, (e + 1) % 4, 1] - y
-        bx, by = cyaw * wx + syaw * wy, -syaw * wx + cyaw * wy
+        if e == 3:
+            bx, by = fx, fy
+        else:
+            wx, wy = polygons[k, e + 1, 0] - x, polygons[k, e + 1, 1] - y
+            bx, by = cyaw * wx + syaw * wy, -syaw * wx + cyaw * wy
         ex, ey = bx - ax, by - ay
         if ex * ay - ey * ax <= 0.0:  # back face, or seen edge-on
+            ax, ay = bx, by
             continue
-        nearest = point_segment_distance(0.0, 0.0, ax, ay, bx, by)
+        nearest = _nearest_on_edge(ax, ay, bx, by)
         if nearest > max_range:
+            ax, ay = bx, by
             continue
-        lo = math.atan2(ay, ax)
-        span = math.atan2(by, bx) - lo
-        span = math.pi - (math.pi - span) % _TWO_PI
+        lo = _cull_atan2(ay, ax)
+        span = _wrap_span(_cull_atan2(by, bx) - lo)
         if span < 0.0:
             lo, span = lo + span, -span
-            lo = math.pi - (math.pi - lo) % _TWO_PI
+            lo = _wrap_span(lo)
+        # Widened by the angles' error bound: a superset of the beams exact angles give.
+        lo, span = lo - _ATAN_BOUND, span + 2.0 * _ATAN_BOUND
+        if lo < -math.pi:
+            lo += _TWO_PI
+        skip = nearest - 1e-9 if cull else -math.inf
         if (
             cull
-            and _occluded(lo, lo + span, angle_min, inc, nearest - 1e-9, out)
+            and _occluded(lo, lo + span, angle_min, inc, skip, out)
             and (
                 lo + span <= math.pi
-                or _occluded(lo - _TWO_PI, lo + span - _TWO_PI, angle_min, inc, nearest - 1e-9, out)
+                or _occluded(lo - _TWO_PI, lo + span - _TWO_PI, angle_min, inc, skip, out)
             )
         ):
+            ax, ay = bx, by
             continue
         # [lo, lo + span] may pass +pi; its part beyond wraps to the negative side.
-        _cast_run(lo, lo + span, ax, ay, ex, ey, cos_b, sin_b, angle_min, inc, out)
+        _cast_run(lo, lo + span, ax, ay, ex, ey, cos_b, sin_b, angle_min, inc, skip, out)
         if lo + span > math.pi:
             _cast_run(
-                lo - _TWO_PI, lo + span - _TWO_PI, ax, ay, ex, ey, cos_b, sin_b, angle_min, inc, out
+                lo - _TWO_PI,
+                lo + span - _TWO_PI,
+                ax,
+                ay,
+                ex,
+                ey,
+                cos_b,
+                sin_b,
+                angle_min,
+                inc,
+                skip,
+                out,
             )
+        ax, ay = bx, by
 
 
 @njit(cache=True)
@@ -187,35 +265,30 @@ def cast_scan(
         out[i] = math.inf
     cyaw, syaw = math.cos(yaw), math.sin(yaw)
     for k in range(polygons.shape[0]):
+        if math.hypot(centres[k, 0] - x, centres[k, 1] - y) - radii[k] > max_range:
+            continue
         _cast_polygon(
-            k,
-            x,
-            y,
-            cyaw,
-            syaw,
-            cos_b,
-            sin_b,
-            angle_min,
-            inc,
-            max_range,
-            polygons,
-            centres,
-            radii,
-            out,
-            False,
+            k, x, y, cyaw, syaw, cos_b, sin_b, angle_min, inc, max_range, polygons, out, False
         )
     encode(out, max_range, min_range)
 
 
 @njit(cache=True)
-def grid_candidates(x, y, reach, centres, radii, meta, start, items, spans):  # pragma: no cover
+def grid_candidates(
+    x, y, yaw, rear, reach, centres, radii, meta, start, items, spans
+):  # pragma: no cover - compiled
     """Polygons whose bounding circle comes within ``reach`` of (x, y), nearest first.
 
     Only the grid cells within ``reach`` are visited (any polygon a beam meets within
     range has a point within range, so its bounding box, and so one of its cells,
-    lies in the query square). Returns the polygon indices, sorted by the near side
-    of their bounding circles.
+    lies in the query square). With ``rear`` > 0, a polygon whose bounding circle lies
+    wholly within the wedge of half-angle ``rear`` behind the robot (heading ``yaw``),
+    where no beam looks, is left out: two dot products instead of its cone's angles.
+    Returns the polygon indices, sorted by the near side of their bounding circles.
     """
+    cyaw, syaw = math.cos(yaw), math.sin(yaw)
+    # Inward normals of the rear wedge's sides (robot frame): (-sin r, -+cos r).
+    sr, cr = math.sin(rear), math.cos(rear)
     x0, y0, cell, cols, rows = meta[0], meta[1], meta[2], int(meta[3]), int(meta[4])
     qi0 = max(0, int(math.floor((x - reach - x0) / cell)))
     qj0 = max(0, int(math.floor((y - reach - y0) / cell)))
@@ -241,10 +314,24 @@ def grid_candidates(x, y, reach, centres, radii, meta, start, items, spans):  # 
                 dd = dx * dx + dy * dy
                 if dd > far * far:
                     continue
+                if rear > 0.0:
+                    u, v = cyaw * dx + syaw * dy, -syaw * dx + cyaw * dy
+                    side, off = -sr * u, cr * v
+                    inner = radii[k] + 1e-9
+                    if side - off >= inner and side + off >= inner:
+                        continue
                 cand[m] = k
                 near[m] = math.sqrt(dd) - radii[k]
                 m += 1
-    return cand[np.argsort(near[:m])]
+    # Insertion sort: for a scan's few dozen candidates it beats argsort's overhead.
+    for a in range(1, m):
+        key, k = near[a], cand[a]
+        b = a - 1
+        while b >= 0 and near[b] > key:
+            near[b + 1], cand[b + 1] = near[b], cand[b]
+            b -= 1
+        near[b + 1], cand[b + 1] = key, k
+    return cand[:m]
 
 
 @njit(cache=True)
@@ -276,8 +363,8 @@ def cast_candidates(
         dx, dy = centres[k, 0] - x, centres[k, 1] - y
         d = math.sqrt(dx * dx + dy * dy) - radii[k]
         if d > 0.0:  # the robot is outside the bounding circle: its cone is known
-            theta = math.atan2(-syaw * dx + cyaw * dy, cyaw * dx + syaw * dy)
-            half = math.asin(min(1.0, radii[k] / (d + radii[k]))) + 1e-9
+            theta = _cull_atan2(-syaw * dx + cyaw * dy, cyaw * dx + syaw * dy)
+            half = math.asin(min(1.0, radii[k] / (d + radii[k]))) + _ATAN_BOUND
             lo, hi = theta - half, theta + half
             # The cone, and its part wrapped past +-pi, against the field of view.
             seen = False
@@ -289,21 +376,7 @@ def cast_candidates(
             if not seen:
                 continue
         _cast_polygon(
-            k,
-            x,
-            y,
-            cyaw,
-            syaw,
-            cos_b,
-            sin_b,
-            angle_min,
-            inc,
-            max_range,
-            polygons,
-            centres,
-            radii,
-            out,
-            True,
+            k, x, y, cyaw, syaw, cos_b, sin_b, angle_min, inc, max_range, polygons, out, True
         )
 
 
@@ -331,13 +404,17 @@ def cast_scan_grid(
 
     Three exact culls, so that a scan's cost follows what the robot can see rather
     than the size of the building: only the polygons of the grid cells within
-    ``max_range`` are candidates (:func:`grid_candidates`), cast nearest first, and
-    one that cannot lower any range is skipped (:func:`cast_candidates`).
+    ``max_range`` and not wholly behind the robot are candidates
+    (:func:`grid_candidates`), cast nearest first, and one that cannot lower any
+    range is skipped (:func:`cast_candidates`); so are an edge's beams already nearer
+    than the edge. Angles for these decisions come from a fast ``atan2`` and are
+    widened by its error bound; the ranges themselves only from exact intersections.
     """
     for i in range(out.shape[0]):
         out[i] = math.inf
-    cand = grid_candidates(x, y, max_range, centres, radii, meta, start, items, spans)
     half_fov = -angle_min + inc
+    rear = math.pi - half_fov if half_fov > 0.5 * math.pi else 0.0  # a convex wedge only
+    cand = grid_candidates(x, y, yaw, rear, max_range, centres, radii, meta, start, items, spans)
     cast_candidates(
         x,
         y,

@@ -77,7 +77,7 @@ def _cast_skewed(
             continue
         x, y, yaw = poses[i, 0], poses[i, 1], poses[i, 2]
         reach = max_range + abs(linear) * abs(fractions[0]) + 1e-9
-        cand = grid_candidates(x, y, reach, centres, radii, meta, start, items, spans)
+        cand = grid_candidates(x, y, yaw, 0.0, reach, centres, radii, meta, start, items, spans)
         for g in range(bounds.shape[0] - 1):
             a, b = bounds[g], bounds[g + 1]
             sub = out[i, a:b]

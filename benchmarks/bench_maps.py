@@ -18,7 +18,9 @@ caster without the grid index (``cast_scan``, what ``Lidar`` used before).
 from __future__ import annotations
 
 import argparse
+import statistics
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -90,6 +92,7 @@ def main() -> None:
         }
     print(
         f"{'map':<10}{'obstacles':>10}{'naive':>9}{'per-polygon':>13}{'scan()':>10}{'scan_many':>11}"
+        f"{'scan_many CPU':>15}"
     )
     for name, world in worlds.items():
         measure(name, world, args.poses, args.repeats)
@@ -109,6 +112,24 @@ def measure(name: str, world: selfnav.World, n_poses: int, repeats: int) -> None
         for p in some:
             cast_scan(p[0], p[1], p[2], *plain, out)
 
+    def cpu_rate() -> float:
+        """scan_many in CPU time (``time.process_time``): what the machine's load hides."""
+        times = []
+        for _ in range(repeats):
+            t0 = time.process_time()
+            lidar.scan_many(poses)
+            times.append(time.process_time() - t0)
+        return len(poses) / statistics.median(times)
+
+    def identical() -> bool:
+        """The indexed ranges equal the per-polygon caster's, bit for bit."""
+        batch = lidar.scan_many(some)
+        for p, row in zip(some, batch, strict=True):
+            cast_scan(p[0], p[1], p[2], *plain, out)
+            if not np.array_equal(out, row, equal_nan=True):
+                return False
+        return True
+
     def single():
         for p in some:
             lidar.scan(p[0], p[1], p[2])
@@ -117,14 +138,15 @@ def measure(name: str, world: selfnav.World, n_poses: int, repeats: int) -> None
     per = rate(per_polygon, len(some), repeats)
     one = rate(single, len(some), repeats)
     batch = rate(lambda: lidar.scan_many(poses), len(poses), repeats)
+    cpu = cpu_rate()
     gap = max(
         float(np.nanmax(np.abs(np.where(np.isinf(a), 0, a) - np.where(np.isinf(b), 0, b))))
         for a, b in ((lidar.scan(*p), naive_scan(p, polygons, angles, 5.6)) for p in few)
     )
     print(
         f"{name:<10}{len(world.boxes):>10}{naive:>9.0f}{per:>13.0f}{one:>10.0f}{batch:>11.0f}"
-        f"   largest difference from naive {gap:.1e} m; x{batch / naive:.0f} over naive, "
-        f"x{batch / per:.1f} over per-polygon"
+        f"{cpu:>15.0f}   largest difference from naive {gap:.1e} m; x{batch / naive:.0f} over "
+        f"naive, x{batch / per:.1f} over per-polygon; bit for bit as per-polygon: {identical()}"
     )
 
 

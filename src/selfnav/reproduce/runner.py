@@ -42,7 +42,7 @@ from concurrent.futures import FIRST_COMPLETED, Executor, Future, wait
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 from selfnav import atomic
 from selfnav.executors import (
@@ -271,9 +271,9 @@ def execute_detached(
         configs = [d["config"] for d in step_dicts]
         started = time.perf_counter()
         if len(step_dicts) == 1:
-            summaries = [run(configs[0], dirs[0], outs[0], context)]  # type: ignore[arg-type]
+            summaries = [cast(Task, run)(configs[0], dirs[0], outs[0], context)]
         else:
-            summaries = run(configs, dirs, outs, context)  # type: ignore[arg-type]
+            summaries = cast(BatchTask, run)(configs, dirs, outs, context)
         share = (time.perf_counter() - started) / len(step_dicts)
         return [(s, share, pack_directory(o)) for s, o in zip(summaries, outs, strict=True)]
 

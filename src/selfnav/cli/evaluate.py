@@ -21,6 +21,7 @@ from selfnav.cli.args import (
     positive_int,
     world_from_args,
 )
+from selfnav.cli.world import with_goal, zone
 from selfnav.evaluation.protocol import PAPER_DECISIONS
 from selfnav.sim.realism import PROFILES
 
@@ -68,6 +69,14 @@ def register(sub: argparse._SubParsersAction) -> None:
         "their far end lies along it (90: the same courses with the goal in the east)",
     )
     p.add_argument(
+        "--goal",
+        type=zone,
+        metavar="X,Y[,R]",
+        help="a goal point (m, world frame) and tolerance R (0.5): steer for its bearing, "
+        "stop within R, success and SPL at the point; replaces the world's own goal "
+        "(unseen worlds keep theirs)",
+    )
+    p.add_argument(
         "--start",
         choices=("random", "initial"),
         default="random",
@@ -113,6 +122,8 @@ def run(args: argparse.Namespace) -> int:
     turn = args.world is None and float(args.goal_bearing) % 90.0 == 0.0
     if turn:
         world = turn_to_goal(world, args.goal_bearing)
+    if args.goal:
+        world = with_goal(world, args.goal)
     runs = args.seeds * (1 + args.unseen_worlds + len(layouts))
     workers = (
         capped_workers("evaluate", args.workers)

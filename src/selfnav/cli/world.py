@@ -4,6 +4,7 @@ world file; draw it (Figure A1 for the paper's arena)."""
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 from pathlib import Path
 
@@ -59,7 +60,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--goal",
         type=zone,
         metavar="X,Y[,R]",
-        help=f"map: the goal point and tolerance (R default {maps.DEFAULT_GOAL_RADIUS_M:g} m)",
+        help="the goal point and tolerance, in the map's frame for --from-map, else the "
+        f"world's (R default {maps.DEFAULT_GOAL_RADIUS_M:g} m); the robot stops within R of it",
     )
     p.add_argument(
         "--unknown",
@@ -77,7 +79,7 @@ def check(path: Path) -> World:
     way through free space to the goal end (goal bearing 0). Prints a report; raises on
     the first problem."""
     from selfnav.sim.shapes import WorldError
-    from selfnav.sim.usability import goal_reachable, zone_problems
+    from selfnav.sim.usability import goal_point_problem, goal_reachable, zone_problems
 
     world = World.load(path)
     print(
@@ -91,12 +93,28 @@ def check(path: Path) -> World:
     if problems:
         raise WorldError(f"{path}: not usable: {problems[0]}")
     print(f"{path}: the robot's bumper fits in all {len(world.start_zones)} start zones")
+    g = world.goal
+    no_room = goal_point_problem(world)
+    if no_room:
+        raise WorldError(f"{path}: not usable: {no_room}")
+    target = "the goal end (north)" if g is None else f"the goal point ({g.x:g}, {g.y:g})"
     if not goal_reachable(world):
         raise WorldError(
-            f"{path}: not usable: no way through free space from the start zones to the goal end"
+            f"{path}: not usable: no way through free space from the start zones to {target}"
         )
-    print(f"{path}: the goal end (north) is reachable from the start zones")
+    if g is not None:
+        print(f"{path}: the robot's bumper fits within {g.r:g} m of the goal point")
+    print(f"{path}: {target} is reachable from the start zones")
     return world
+
+
+def with_goal(world: World, raw: tuple[float, float, float | None]) -> World:
+    """``world`` with the goal point ``--goal X,Y[,R]`` (world coordinates; validated:
+    one inside a box or outside the arena is refused, naming it)."""
+    from selfnav.sim import maps
+    from selfnav.sim.shapes import Goal
+
+    return dataclasses.replace(world, goal=Goal(*_with_radius(raw, maps.DEFAULT_GOAL_RADIUS_M)))
 
 
 def _with_radius(raw: tuple[float, float, float | None], default: float):
@@ -108,8 +126,10 @@ def run(args: argparse.Namespace) -> int:
 
     if args.check and args.from_map:
         raise ValueError("--check cannot be combined with --from-map")
-    if (args.start or args.goal) and not args.from_map:
-        raise ValueError("--start and --goal apply to --from-map")
+    if args.start and not args.from_map:
+        raise ValueError("--start applies to --from-map")
+    if args.goal and args.check:
+        raise ValueError("--goal applies to a world written with --out")
     if args.check:
         world = check(args.check)
     else:
@@ -124,6 +144,8 @@ def run(args: argparse.Namespace) -> int:
             if args.rotated and args.kind != "arena":
                 raise ValueError("--rotated applies to --kind arena")
             world = layouts.generate(args.kind, args.seed, **options)
+            if args.goal:
+                world = with_goal(world, args.goal)
         args.out.parent.mkdir(parents=True, exist_ok=True)
         world.save(args.out)
         print(f"wrote {args.out}: {len(world.boxes)} boxes, id {world.world_id}")

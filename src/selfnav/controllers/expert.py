@@ -29,7 +29,7 @@ from numba import njit
 from numpy.typing import NDArray
 
 from selfnav.decision import Decision
-from selfnav.frames import Pose
+from selfnav.frames import Pose, goal_direction
 from selfnav.sim.collision import CIRCLE, clearance, rectangle_clearance
 from selfnav.sim.compiled import Arena, move
 from selfnav.sim.kinematics import RobotConfig
@@ -198,15 +198,26 @@ class Expert:
         self._plan(pose.x, pose.y, pose.yaw, out)
         return out[1:].copy()
 
-    def choose(self, pose: Pose) -> Decision:
-        """The best move from ``pose``."""
-        return Decision(self._plan(pose.x, pose.y, pose.yaw, np.empty(4)))
+    def choose(self, pose: Pose, goal_bearing_deg: float | None = None) -> Decision:
+        """The best move from ``pose``, towards ``goal_bearing_deg`` if given (a goal
+        point's bearing from ``pose``) instead of the planner's own goal bearing."""
+        goal = self.arena.goal
+        if goal_bearing_deg is not None:
+            goal = np.array([*goal_direction(goal_bearing_deg), 0.0])
+        return Decision(self._plan(pose.x, pose.y, pose.yaw, np.empty(4), goal))
 
     def choose_xyyaw(self, x: float, y: float, yaw: float) -> int:
         """The best move's number (1..3) from a pose given as numbers (no Pose built)."""
         return self._plan(x, y, yaw, self._scratch)
 
-    def _plan(self, x: float, y: float, yaw: float, out: NDArray[np.float64]) -> int:
+    def _plan(
+        self,
+        x: float,
+        y: float,
+        yaw: float,
+        out: NDArray[np.float64],
+        goal: NDArray[np.float64] | None = None,
+    ) -> int:
         a, c = self.arena, self.config
         return int(
             plan(
@@ -219,7 +230,7 @@ class Expert:
                 a.polygons,
                 a.centres,
                 a.radii,
-                a.goal,
+                a.goal if goal is None else goal,
                 c.heading_weight,
                 c.clearance_weight,
                 c.clearance_cap_m,
@@ -233,7 +244,8 @@ class ExpertController:
     """The expert behind the common controller call; it reads ``sim.pose`` (privileged).
 
     The scan and bearing it is given are ignored: it plans from the true pose in
-    the simulator's world, towards the goal bearing of each call.
+    the simulator's world, towards the goal bearing of each call (with a goal point,
+    a bearing that changes every move: one planner serves them all).
     """
 
     def __init__(self, sim, depth: int = 4, config: ExpertConfig | None = None) -> None:
@@ -254,4 +266,6 @@ class ExpertController:
     def decide(
         self, ranges: NDArray[np.float64], bearing_deg: float, goal_bearing_deg: float = 0.0
     ) -> Decision:
+        if self.sim.goal_point is not None:
+            return self.expert().choose(self.sim.pose, goal_bearing_deg)
         return self.expert(goal_bearing_deg).choose(self.sim.pose)

@@ -41,7 +41,9 @@ class ArenaEnv(gym.Env):
         observation: ``"image2"`` (uint8 (2, 67)), ``"image1"`` (uint8 (1, 67)) or
             ``"ranges"`` (a dict of float32 ranges clipped to [0, max range] - +inf and
             NaN as max range, -inf as 0 - and the compass bearing in degrees).
-        reward: ``"progress"``: metres gained along the goal bearing each decision,
+        reward: ``"progress"``: metres gained along the goal bearing (towards the
+            world's goal point, if it has one: the compass row then shows its bearing
+            and an episode ends within its tolerance) each decision,
             minus ``collision_penalty`` on a collision, plus ``goal_bonus`` at the goal
             end; ``"sparse"``: only the penalty and the bonus.
         collision_penalty: subtracted on a collision.
@@ -128,8 +130,7 @@ class ArenaEnv(gym.Env):
         if not self.action_space.contains(action):
             raise ValueError(f"action must be 0 (straight), 1 (left) or 2 (right), got {action!r}")
         result = self.sim.step(Decision(int(action) + 1))
-        moved = result.pose.as_array()[:2] - result.start.as_array()[:2]
-        reward = 0.0 if self.reward_kind == "sparse" else float(self._goal_axis @ moved)
+        reward = 0.0 if self.reward_kind == "sparse" else self._progress(result.start, result.pose)
         if result.collided:
             reward -= self.collision_penalty
         if result.reached_goal:
@@ -157,6 +158,13 @@ class ArenaEnv(gym.Env):
         return render_rgb(self.world, self.sim.pose, self._ranges, self.sim.lidar.config)
 
     # -- helpers ---------------------------------------------------------------
+    def _progress(self, start: Pose, end: Pose) -> float:
+        """Metres gained along the goal bearing, or towards the goal point."""
+        g = self.sim.goal_point
+        if g is None:
+            return float(self._goal_axis @ (end.as_array()[:2] - start.as_array()[:2]))
+        return math.hypot(start.x - g.x, start.y - g.y) - math.hypot(end.x - g.x, end.y - g.y)
+
     def _observe(self) -> Any:
         self._ranges = self.sim.scan()
         self._bearing = self.sim.bearing_deg
@@ -168,7 +176,7 @@ class ArenaEnv(gym.Env):
         return scan_to_image(
             self._ranges,
             self._bearing,
-            self.sim.goal_bearing_deg,
+            self.sim.target_bearing_deg(),
             rows=rows,
             lidar=self.sim.lidar.config,
         )
@@ -176,7 +184,7 @@ class ArenaEnv(gym.Env):
     def _sensor_fault(self) -> str | None:
         try:
             check_scan(self._ranges, self.sim.lidar.config.beams)
-            check_bearings(self._bearing, self.sim.goal_bearing_deg)
+            check_bearings(self._bearing, self.sim.target_bearing_deg())
         except ValueError as exc:
             return str(exc)
         return None

@@ -21,6 +21,11 @@ run's last, unfinished episode is not counted):
   end (:class:`selfnav.sim.shortest.ShortestPaths`); only with a planner given;
 * **collisions per km** driven, and **decisions per collision**.
 
+With a goal point (``run.goal_point``) the goal bearing of each decision is the
+bearing from its start to the point: direction is then the distance gained towards
+the point over the path driven, north time the share of decisions facing the point,
+and an episode's goal is the point's tolerance disc.
+
 Per-decision collision avoidance hides crashes (99.3 % is one every ~150 moves),
 so judge controllers by success first. Spreads over seeds are sample standard
 deviations (``ddof=1``; 0 for a single seed); figures a run cannot have (success
@@ -37,7 +42,12 @@ from typing import Any
 import numpy as np
 
 from selfnav.evaluation.rollout import Trajectory
-from selfnav.frames import SECTOR_HALF_WIDTH_DEG, goal_direction, heading_offset_deg
+from selfnav.frames import (
+    SECTOR_HALF_WIDTH_DEG,
+    goal_direction,
+    heading_offset_deg,
+    yaw_to_bearing_deg,
+)
 
 #: The headline figures, in report order.
 HEADLINE = ("direction", "north_time", "collision_avoidance")
@@ -92,11 +102,19 @@ def run_metrics(
     n = len(run.decisions)
     if n == 0:
         raise ValueError("a run with no decisions has no metrics")
-    gx, gy = goal_direction(goal_bearing_deg)
-    moved = run.ends[:, :2] - run.starts[:, :2]
-    progress = float((moved @ np.array([gx, gy])).sum())
+    if run.goal_point.size:
+        point = run.goal_point[:2]
+        before = np.hypot(*(point - run.starts[:, :2]).T)
+        progress = float((before - np.hypot(*(point - run.ends[:, :2]).T)).sum())
+        to_goal = point - run.starts[:, :2]
+        goals_deg = yaw_to_bearing_deg(np.arctan2(to_goal[:, 1], to_goal[:, 0]))
+        offsets = np.abs(heading_offset_deg(run.bearings_deg - goals_deg, 0.0))
+    else:
+        gx, gy = goal_direction(goal_bearing_deg)
+        moved = run.ends[:, :2] - run.starts[:, :2]
+        progress = float((moved @ np.array([gx, gy])).sum())
+        offsets = np.abs(heading_offset_deg(run.bearings_deg, goal_bearing_deg))
     length = float(run.path_length_m.sum())
-    offsets = np.abs(heading_offset_deg(run.bearings_deg, goal_bearing_deg))
     collisions = int(run.collided.sum())
     arrivals = int(run.reached_goal.sum())
     episodes = episode_bounds(run)

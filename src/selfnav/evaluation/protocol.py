@@ -46,12 +46,13 @@ _SHORTEST: dict[tuple[str, float, float], ShortestPaths] = {}
 
 
 def shortest_paths(world: World, bumper_radius_m: float, goal_bearing_deg: float) -> ShortestPaths:
-    """The (cached) shortest-path field of a world for SPL."""
+    """The (cached) shortest-path field of a world for SPL: to its goal point if it has
+    one (the world id covers the point), else to the goal end along the bearing."""
     key = (world.world_id, float(bumper_radius_m), float(goal_bearing_deg))
     if key not in _SHORTEST:
         if len(_SHORTEST) > 32:
             _SHORTEST.clear()
-        _SHORTEST[key] = ShortestPaths(world, bumper_radius_m, goal_bearing_deg)
+        _SHORTEST[key] = ShortestPaths(world, bumper_radius_m, goal_bearing_deg, goal=world.goal)
     return _SHORTEST[key]
 
 
@@ -139,6 +140,9 @@ class Evaluation:
         }
         if self.realism != "none":  # absent for the perfect robot, as before realism existed
             out["realism"] = self.realism
+        if self.world.goal is not None:  # absent for a goal bearing, as before goal points
+            g = self.world.goal
+            out["goal"] = {"x": g.x, "y": g.y, "r": g.r}
         out.update(summarise([r.metrics for r in self.runs]))
         out["per_seed"] = [_per_run(r) for r in self.runs]
         if self.unseen:
@@ -183,6 +187,9 @@ class Evaluation:
             f"{self.controller}: {len(self.seeds)} seeds x {self.decisions} decisions, "
             f"{self.start} starts"
         )
+        if self.world.goal is not None:
+            g = self.world.goal
+            title += f", goal point ({g.x:g}, {g.y:g}) within {g.r:g} m"
         lines = [title, head]
         for label, ident, s in rows:
             cells = []

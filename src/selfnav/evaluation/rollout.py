@@ -21,6 +21,8 @@ from selfnav.sim.simulator import Simulator
 RUN_FORMAT = "selfnav-run/1"
 #: Where episodes start after a reset: the paper's random start zones, or the initial pose.
 START_MODES = ("random", "initial")
+#: Fields a run file may lack (written before they existed).
+_OPTIONAL = frozenset({"goal_point"})
 
 
 @dataclass(frozen=True)
@@ -39,6 +41,9 @@ class Trajectory:
             (0, 0) when the run was built without them.
         goal_bearing_deg: the goal bearing of the run.
         decision_period_s: how long each move lasted, seconds.
+        goal_point: ``[x, y, r]`` of the run's goal point, or empty (0,) when the goal
+            is the bearing; each decision's goal bearing is then the bearing from its
+            start to the point.
     """
 
     starts: NDArray[np.float64]
@@ -51,6 +56,7 @@ class Trajectory:
     scans: NDArray[np.float32] = field(default_factory=lambda: np.empty((0, 0), np.float32))
     goal_bearing_deg: float = 0.0
     decision_period_s: float = 3.2
+    goal_point: NDArray[np.float64] = field(default_factory=lambda: np.empty(0))
 
     def __len__(self) -> int:
         return len(self.decisions)
@@ -62,7 +68,7 @@ class Trajectory:
             np.savez_compressed(
                 handle,
                 format=np.array(RUN_FORMAT),
-                **{f.name: np.asarray(getattr(self, f.name)) for f in fields(self)},  # type: ignore[arg-type]
+                **{f.name: np.asarray(getattr(self, f.name)) for f in self._saved()},  # type: ignore[arg-type]
             )
         return path
 
@@ -75,7 +81,11 @@ class Trajectory:
                 found = str(data["format"]) if "format" in data else None
                 if found != RUN_FORMAT:
                     raise ValueError(f"{path}: not a {RUN_FORMAT} run (format {found!r})")
-                values = {f.name: data[f.name] for f in fields(cls)}
+                values = {
+                    f.name: data[f.name]
+                    for f in fields(cls)
+                    if f.name in data or f.name not in _OPTIONAL
+                }
         except (OSError, KeyError, EOFError, zipfile.BadZipFile) as exc:
             raise ValueError(f"{path}: cannot read run ({exc})") from None
         except ValueError as exc:  # a damaged array inside the archive
@@ -85,6 +95,10 @@ class Trajectory:
         values["goal_bearing_deg"] = float(values["goal_bearing_deg"])
         values["decision_period_s"] = float(values["decision_period_s"])
         return cls(**values)
+
+    def _saved(self) -> list:
+        # A run without a goal point is written as before goal points existed.
+        return [f for f in fields(self) if f.name != "goal_point" or self.goal_point.size]
 
     @property
     def resets(self) -> NDArray[np.bool_]:
@@ -135,7 +149,7 @@ def drive(
         bearings[i] = sim.bearing_deg
         ranges = sim.scan()
         scans[i] = ranges
-        decision = controller.decide(ranges, bearings[i], sim.goal_bearing_deg)
+        decision = controller.decide(ranges, bearings[i], sim.target_bearing_deg())
         result = sim.step(decision)
         chosen[i] = int(decision)
         ends[i] = result.pose.as_array()
@@ -157,4 +171,11 @@ def drive(
         scans,
         sim.goal_bearing_deg,
         sim.robot.decision_period_s,
+        goal_point_array(sim),
     )
+
+
+def goal_point_array(sim: Simulator) -> NDArray[np.float64]:
+    """``[x, y, r]`` of the simulator's goal point, or an empty array without one."""
+    g = sim.goal_point
+    return np.empty(0) if g is None else np.array([g.x, g.y, g.r])

@@ -5,7 +5,8 @@ drove, ``l`` the shortest path a robot of the same bumper could have taken from
 the episode's start to the goal end. We get ``l`` from one Dijkstra per world and
 goal bearing: a grid of ``cell_m`` cells whose centres have clearance greater
 than the bumper's radius (the world inflated by the bumper), 16-connected, with
-every cell past the goal line as a source. Looking up a start is then O(1).
+every cell past the goal line as a source (with a goal point, every cell within
+its tolerance). Looking up a start is then O(1).
 
 What it guarantees: the distance field is the exact shortest 16-connected grid
 path through free cell centres. A 16-connected metric overestimates straight
@@ -27,6 +28,7 @@ from numpy.typing import NDArray
 
 from selfnav.frames import goal_direction
 from selfnav.sim.collision import clearance_many
+from selfnav.sim.shapes import Goal
 from selfnav.sim.simulator import GOAL_MARGIN_M
 from selfnav.sim.world import World
 
@@ -89,6 +91,7 @@ class ShortestPaths:
             circle is a conservative choice).
         goal_bearing_deg: the goal bearing (the goal end is the far side along it).
         cell_m: grid resolution.
+        goal: a goal point: paths then end within its tolerance, not at the goal end.
     """
 
     def __init__(
@@ -98,6 +101,7 @@ class ShortestPaths:
         goal_bearing_deg: float = 0.0,
         cell_m: float = 0.1,
         goal_margin_m: float = GOAL_MARGIN_M,
+        goal: Goal | None = None,
     ) -> None:
         if not (math.isfinite(cell_m) and cell_m > 0):
             raise ValueError(f"cell_m must be > 0, got {cell_m!r}")
@@ -110,11 +114,14 @@ class ShortestPaths:
         o = world.obstacles
         gap = clearance_many(points, o.polygons, o.centres, o.radii).reshape(nx, ny)
         self.free = gap > bumper_radius_m
-        ex, ey = goal_direction(goal_bearing_deg)
-        w, h = world.width, world.length
-        corners = np.array([[0, 0], [w, 0], [0, h], [w, h]])
-        limit = float((corners @ np.array([ex, ey])).max()) - goal_margin_m
-        source = gx * ex + gy * ey >= limit
+        if goal is not None:
+            source = np.hypot(gx - goal.x, gy - goal.y) <= goal.r
+        else:
+            ex, ey = goal_direction(goal_bearing_deg)
+            w, h = world.width, world.length
+            corners = np.array([[0, 0], [w, 0], [0, h], [w, h]])
+            limit = float((corners @ np.array([ex, ey])).max()) - goal_margin_m
+            source = gx * ex + gy * ey >= limit
         self.distance = _dijkstra(self.free, source, _STEPS, self.cell_m)
 
     def length(self, x: float, y: float) -> float:

@@ -18,7 +18,8 @@ from selfnav.decision import Decision
 from selfnav.frames import Pose, bearing_to_yaw, goal_direction
 from selfnav.sim.collision import rectangle_clearance, sweep_many
 from selfnav.sim.compass import CompassConfig, read_bearing_deg
-from selfnav.sim.kinematics import RobotConfig
+from selfnav.sim.goals import arrival_fraction, bearing_to_point_deg
+from selfnav.sim.kinematics import Move, RobotConfig, advance
 from selfnav.sim.lidar import Lidar, LidarConfig
 from selfnav.sim.realism import (
     Realism,
@@ -28,7 +29,7 @@ from selfnav.sim.realism import (
     slipped,
     urg_config,
 )
-from selfnav.sim.shapes import WorldError
+from selfnav.sim.shapes import Goal, WorldError
 from selfnav.sim.usability import check_usable, zone_room
 from selfnav.sim.world import World
 
@@ -46,7 +47,8 @@ class StepResult:
         pose: pose after it: the end of the arc, or the point of first contact.
         collided: whether the bumper touched anything anywhere along the arc.
         path_length_m: distance the robot centre actually travelled.
-        reached_goal: whether the robot ended within the goal margin of the far wall.
+        reached_goal: whether the robot ended within the goal margin of the far wall, or
+            (with a goal point) stopped on coming within its tolerance.
     """
 
     decision: Decision
@@ -64,6 +66,11 @@ class Simulator:
     ``urg04lx``, ``harsh``) makes :meth:`scan`, :meth:`bearing_deg` and :meth:`step`
     behave like a real robot's; the batch forms :meth:`step_many` stay exact, and
     :meth:`scan_many` applies the lidar part.
+
+    ``goal`` (default: the world's own ``goal``) is a goal point: the robot then
+    steers for the bearing to it (:meth:`target_bearing_deg`) and a move stops where
+    the robot comes within its tolerance (:mod:`selfnav.sim.goals`). Without one the
+    goal is ``goal_bearing_deg``, reached at the far wall, as in the paper.
     """
 
     def __init__(
@@ -77,6 +84,7 @@ class Simulator:
         goal_bearing_deg: float = 0.0,
         goal_margin_m: float = GOAL_MARGIN_M,
         realism: Realism | str | None = None,
+        goal: Goal | None = None,
     ) -> None:
         if not math.isfinite(goal_bearing_deg):
             raise ValueError(f"goal_bearing_deg must be finite, got {goal_bearing_deg!r}")
@@ -94,6 +102,7 @@ class Simulator:
         self.compass = compass or CompassConfig()
         self.goal_bearing_deg = float(goal_bearing_deg)
         self.goal_margin_m = goal_margin_m
+        self.goal_point: Goal | None = goal if goal is not None else world.goal
         self.rng = np.random.default_rng(seed)
         self._moves = self.robot.move_table()
         gx, gy = goal_direction(self.goal_bearing_deg)
@@ -193,8 +202,21 @@ class Simulator:
         return range_errors(ranges, self.realism.lidar, self.lidar.config, self.rng)
 
     # -- motion --------------------------------------------------------------
+    def target_bearing_deg(self, pose: Pose | None = None) -> float:
+        """The bearing to steer for from ``pose`` (default: the robot's): to the goal point
+        when there is one, else the goal bearing."""
+        g = self.goal_point
+        if g is None:
+            return self.goal_bearing_deg
+        p = pose or self._pose
+        return bearing_to_point_deg(p.x, p.y, g.x, g.y)
+
     def at_goal(self, pose: Pose) -> bool:
-        """Whether ``pose`` is within the goal margin of the far wall along the goal bearing."""
+        """Whether ``pose`` is within the goal point's tolerance, or (without one) within
+        the goal margin of the far wall along the goal bearing."""
+        if self.goal_point is not None:
+            g = self.goal_point
+            return math.hypot(pose.x - g.x, pose.y - g.y) <= g.r
         gx, gy = self._goal_axis
         return gx * pose.x + gy * pose.y >= self._goal_limit
 
@@ -204,10 +226,19 @@ class Simulator:
         start = self._pose
         move = slipped(self._moves[int(decision)], self.realism.motion, self.rng)
         ends, hit, travelled = self._sweep(start.as_array()[None], move[None])
-        self._pose = Pose.from_array(ends[0])
-        return StepResult(
-            decision, start, self._pose, bool(hit[0]), float(travelled[0]), self.at_goal(self._pose)
-        )
+        end, collided, length = Pose.from_array(ends[0]), bool(hit[0]), float(travelled[0])
+        if self.goal_point is None:
+            self._pose = end
+            return StepResult(decision, start, end, collided, length, self.at_goal(end))
+        # A goal point: the move stops where the robot first comes within its tolerance,
+        # if that is before any contact.
+        g, (linear, angular) = self.goal_point, (float(move[0]), float(move[1]))
+        upto = length / linear if linear > 0 else 0.0
+        f = arrival_fraction(start.x, start.y, start.yaw, linear, angular, upto, g.x, g.y, g.r)
+        if f > 0:
+            end, collided, length = advance(start, Move(linear, angular), f), False, linear * f
+        self._pose = end
+        return StepResult(decision, start, end, collided, length, f > 0)
 
     def _sweep(self, poses: NDArray, moves: NDArray):
         o = self.world.obstacles

@@ -81,6 +81,18 @@ def zone_problems(world: World, robot: RobotConfig | None = None) -> list[str]:
     return problems
 
 
+def goal_point_problem(world: World, robot: RobotConfig | None = None) -> str | None:
+    """Why the bumper cannot stand anywhere within the goal point's tolerance, or None
+    (also None without a goal point)."""
+    g = world.goal
+    if g is None or len(zone_room(world, StartZone(g.x, g.y, g.r), robot or RobotConfig())):
+        return None
+    return (
+        f"goal: no room for the robot's bumper within {g.r:g} m of the goal point "
+        f"({g.x:g}, {g.y:g})"
+    )
+
+
 def check_usable(world: World, robot: RobotConfig | None = None, source: str = "world") -> None:
     """Raise :class:`WorldError` naming the first start zone with no room for the bumper."""
     problems = zone_problems(world, robot)
@@ -96,8 +108,8 @@ def goal_reachable(
     goal_margin_m: float = 1.0,
 ) -> bool:
     """Whether the goal end (within ``goal_margin_m`` of the far wall along the goal
-    bearing) joins a start zone through free space the bumper fits in (a
-    :data:`GRID_M` grid, 4-connected)."""
+    bearing; the tolerance disc of the world's goal point if it has one) joins a start
+    zone through free space the bumper fits in (a :data:`GRID_M` grid, 4-connected)."""
     robot = robot or RobotConfig()
     need = fit_radius(robot)
     nx, ny = max(1, int(world.width / GRID_M)), max(1, int(world.length / GRID_M))
@@ -106,10 +118,14 @@ def goal_reachable(
     gx, gy = np.meshgrid(xs, ys, indexing="ij")
     points = np.column_stack([gx.ravel(), gy.ravel()])
     free = (_inside(world, points, need) & (world.clearance(points) > need)).reshape(nx, ny)
-    ax, ay = goal_direction(goal_bearing_deg)
-    corners = np.array([[0, 0], [world.width, 0], [0, world.length], [world.width, world.length]])
-    limit = float((corners @ np.array([ax, ay])).max()) - goal_margin_m
-    at_goal = (gx * ax + gy * ay) >= limit
+    if world.goal is not None:
+        at_goal = np.hypot(gx - world.goal.x, gy - world.goal.y) <= world.goal.r
+    else:
+        ax, ay = goal_direction(goal_bearing_deg)
+        w, h = world.width, world.length
+        corners = np.array([[0, 0], [w, 0], [0, h], [w, h]])
+        limit = float((corners @ np.array([ax, ay])).max()) - goal_margin_m
+        at_goal = (gx * ax + gy * ay) >= limit
     seen = np.zeros_like(free)
     queue: deque[tuple[int, int]] = deque()
     for zone in world.start_zones:

@@ -40,7 +40,8 @@ def new_figure(
 
 
 def draw_arena(ax: Axes, world: World, tiles: bool = False) -> None:
-    """Walls, boxes and numbered start zones in world coordinates (metres)."""
+    """Walls, boxes, numbered start zones and the goal point (a green disc of its
+    tolerance, if the world has one) in world coordinates (metres)."""
     if tiles:
         nx, ny = int(np.ceil(world.width / TILE_M)), int(np.ceil(world.length / TILE_M))
         checker = (np.add.outer(np.arange(ny), np.arange(nx)) % 2).astype(float)
@@ -60,6 +61,10 @@ def draw_arena(ax: Axes, world: World, tiles: bool = False) -> None:
     for i, zone in enumerate(world.start_zones):
         ax.add_patch(Circle((zone.x, zone.y), zone.r, facecolor="white", edgecolor="black", lw=0.6))
         ax.text(zone.x, zone.y, str(i), ha="center", va="center", fontsize=5, clip_on=True)
+    if world.goal is not None:
+        g = world.goal
+        ax.add_patch(Circle((g.x, g.y), g.r, facecolor="tab:green", edgecolor="black", lw=0.6))
+        ax.text(g.x, g.y, "G", ha="center", va="center", fontsize=5, clip_on=True)
     ax.add_patch(
         Polygon(
             np.array([[0, 0], [world.width, 0], [world.width, world.length], [0, world.length]]),

@@ -91,6 +91,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="sensor and motion realism profile (default: none, the perfect robot)",
     )
     p.add_argument(
+        "--movers",
+        type=non_negative_int,
+        default=0,
+        metavar="N",
+        help="add N people walking at 0.8 m/s, bouncing off walls, to every world (seeded; 0)",
+    )
+    p.add_argument(
         "--workers", type=positive_int, help="worker processes (default: min(runs, CPUs))"
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -144,6 +151,7 @@ def run(args: argparse.Namespace) -> int:
         layouts=layouts,
         turn_worlds=turn,
         realism=args.realism,
+        movers=args.movers,
     )
     files = save_evaluation(evaluation, args.out)
     files["plot"] = plot_trajectories(evaluation, Path(args.out) / "trajectories.png")

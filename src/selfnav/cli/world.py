@@ -69,6 +69,22 @@ def register(sub: argparse._SubParsersAction) -> None:
         default="occupied",
         help="map: what cells neither free nor occupied are (default: occupied)",
     )
+    p.add_argument(
+        "--movers",
+        type=int,
+        default=0,
+        metavar="N",
+        help="add N moving obstacles at seeded places and headings (seed --seed)",
+    )
+    p.add_argument(
+        "--mover-speed", type=float, default=0.8, metavar="M_S", help="their speed, m/s (0.8)"
+    )
+    p.add_argument(
+        "--mover-shape",
+        choices=("disc", "box", "mixed"),
+        default="disc",
+        help="people (disc, 0.25 m radius), 0.6 m boxes, or both in turn (default: disc)",
+    )
     p.add_argument("--png", type=Path, help="also draw the world (the paper's Figure A1)")
     p.add_argument("--tiles", action="store_true", help="draw the 0.5 m floor tiles")
     p.set_defaults(func=run)
@@ -128,6 +144,8 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--check cannot be combined with --from-map")
     if args.start and not args.from_map:
         raise ValueError("--start applies to --from-map")
+    if args.movers and args.check:
+        raise ValueError("--movers applies to a world written with --out")
     if args.goal and args.check:
         raise ValueError("--goal applies to a world written with --out")
     if args.check:
@@ -146,6 +164,10 @@ def run(args: argparse.Namespace) -> int:
             world = layouts.generate(args.kind, args.seed, **options)
             if args.goal:
                 world = with_goal(world, args.goal)
+        if args.movers:
+            from selfnav.sim.movers import scatter
+
+            world = scatter(world, args.movers, args.seed, args.mover_speed, args.mover_shape)
         args.out.parent.mkdir(parents=True, exist_ok=True)
         world.save(args.out)
         print(f"wrote {args.out}: {len(world.boxes)} boxes, id {world.world_id}")

@@ -23,6 +23,7 @@ from selfnav.decision import Decision
 from selfnav.frames import Pose, goal_direction
 from selfnav.readings import check_bearings, check_scan, usable_ranges
 from selfnav.sim.lidar import LidarConfig
+from selfnav.sim.movers import scatter
 from selfnav.sim.realism import Realism
 from selfnav.sim.simulator import Simulator
 from selfnav.sim.world import World
@@ -54,6 +55,10 @@ class ArenaEnv(gym.Env):
             profile name (``none``, ``urg04lx``, ``harsh``); drawn from the env's seeded
             generator.
         render_mode: None or ``"rgb_array"`` (a top-down picture around the robot).
+        movers: add this many people walking through the world
+            (:func:`selfnav.sim.movers.scatter`, seed 0); a world's own movers are kept.
+            Every ``reset`` starts them again from where they were at time 0, so an
+            episode is fixed by its seed.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}  # noqa: RUF012 (gymnasium's API)
@@ -70,6 +75,7 @@ class ArenaEnv(gym.Env):
         lidar: LidarConfig | None = None,
         render_mode: str | None = None,
         realism: Realism | str | None = None,
+        movers: int = 0,
     ) -> None:
         if observation not in ("image2", "image1", "ranges"):
             raise ValueError(
@@ -89,6 +95,8 @@ class ArenaEnv(gym.Env):
         if isinstance(world, str):
             world = World.load(world)
         self.world = world if world is not None else World.generate(seed=world_seed)
+        if movers:
+            self.world = scatter(self.world, movers, seed=0)
         self.sim = Simulator(
             self.world, lidar=lidar, goal_bearing_deg=goal_bearing_deg, realism=realism
         )
@@ -123,6 +131,8 @@ class ArenaEnv(gym.Env):
         pose = _reset_pose(options)
         super().reset(seed=seed)
         self.sim.rng = self.np_random  # every draw comes from the env's own generator
+        if self.sim.movers is not None:
+            self.sim.movers.restart()
         self.sim.reset(pose)
         return self._observe(), self._info()
 

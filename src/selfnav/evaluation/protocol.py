@@ -32,6 +32,7 @@ from selfnav.evaluation.metrics import HEADLINE, STANDARD, RunMetrics, run_metri
 from selfnav.evaluation.rollout import START_MODES, Trajectory, drive
 from selfnav.pools import process_pool
 from selfnav.sim.arena_variants import generate_layout, turn_to_goal
+from selfnav.sim.movers import scatter
 from selfnav.sim.shortest import ShortestPaths
 from selfnav.sim.simulator import Simulator
 from selfnav.sim.world import World
@@ -125,6 +126,7 @@ class Evaluation:
     start: str = "random"
     layouts: list[str] = field(default_factory=list)
     realism: str = "none"
+    movers: int = 0
 
     def report(self) -> dict[str, Any]:
         """The figures as JSON: headline mean/std, totals, per-seed and unseen worlds."""
@@ -140,6 +142,8 @@ class Evaluation:
         }
         if self.realism != "none":  # absent for the perfect robot, as before realism existed
             out["realism"] = self.realism
+        if self.movers:  # absent for static worlds, as before movers existed
+            out["movers"] = self.movers
         if self.world.goal is not None:  # absent for a goal bearing, as before goal points
             g = self.world.goal
             out["goal"] = {"x": g.x, "y": g.y, "r": g.r}
@@ -235,6 +239,7 @@ def evaluate(
     layouts: list[str] | tuple[str, ...] = (),
     turn_worlds: bool = False,
     realism: str = "none",
+    movers: int = 0,
 ) -> Evaluation:
     """Run the protocol for each seed on ``world`` (default arena) and on unseen worlds.
 
@@ -253,6 +258,8 @@ def evaluate(
             bearing (the given ``world`` too, when it was generated here).
         realism: a profile of :class:`selfnav.sim.realism.Realism` (``none``, ``urg04lx``,
             ``harsh``); seeded by each run's seed.
+        movers: add this many people (moving discs) to every world, placed and headed
+            by :func:`selfnav.sim.movers.scatter` with seed 0.
     """
     from selfnav.sim.realism import Realism
 
@@ -279,6 +286,9 @@ def evaluate(
         if generated:
             world = turn_to_goal(world, goal_bearing_deg)
     worlds = [world, *others]
+    if movers:
+        worlds = [scatter(w, movers, seed=0) for w in worlds]
+        world = worlds[0]
     jobs = [
         (controller, options, w.to_dict(), s, decisions, goal_bearing_deg, start, realism)
         for w in worlds
@@ -308,6 +318,7 @@ def evaluate(
         start=start,
         layouts=list(layouts),
         realism=realism,
+        movers=movers,
     )
 
 

@@ -100,3 +100,33 @@ def record(raw: Any, where: str, fields: tuple[str, ...], optional: dict[str, fl
     for name, default in optional.items():
         values[name] = number(raw.get(name, default), f"{where}.{name}")
     return values
+
+
+#: Mover shapes: a person (a disc) or a box (a cart, a robot), axis-aligned.
+MOVER_SHAPES = ("disc", "box")
+
+
+@dataclass(frozen=True)
+class Mover:
+    """An obstacle moving at a constant velocity that bounces off walls and boxes.
+
+    ``(x, y)`` is its centre at time 0 (m), ``(vx, vy)`` its velocity (m/s). A
+    ``disc`` (a person) has radius ``r``; a ``box`` is ``w`` by ``h`` and stays
+    axis-aligned. See :mod:`selfnav.sim.movers` for how it moves.
+    """
+
+    shape: str
+    x: float
+    y: float
+    vx: float
+    vy: float
+    r: float = 0.0
+    w: float = 0.0
+    h: float = 0.0
+
+    @property
+    def half_size(self) -> tuple[float, float]:
+        """Half extents along x and y, metres (a disc's are its radius)."""
+        if self.shape == "disc":
+            return self.r, self.r
+        return self.w / 2.0, self.h / 2.0

@@ -21,6 +21,7 @@ from selfnav.sim.compass import CompassConfig, read_bearing_deg
 from selfnav.sim.goals import arrival_fraction, bearing_to_point_deg
 from selfnav.sim.kinematics import Move, RobotConfig, advance
 from selfnav.sim.lidar import Lidar, LidarConfig
+from selfnav.sim.movers import MOVER_STEP_M, MoverField, lidar_for
 from selfnav.sim.realism import (
     Realism,
     disturbance_deg,
@@ -91,11 +92,12 @@ class Simulator:
         self.world = world
         self.robot = robot or RobotConfig()
         self._bumper = self.robot.bumper_array()
-        self.lidar = Lidar(world.obstacles, lidar)
+        self.movers = MoverField(world.movers, world.obstacles) if world.movers else None
+        self.lidar = lidar_for(world.obstacles, lidar, self.movers)
         self.realism = Realism.parse(realism)
         if self.realism.lidar.urg_beams:
             urg = urg_config(self.lidar.config)
-            self._urg: Lidar | None = Lidar(world.obstacles, urg)
+            self._urg: Lidar | None = lidar_for(world.obstacles, urg, self.movers)
             self._urg_index = nearest_beams(urg, self.lidar.config)
         else:
             self._urg = None
@@ -176,10 +178,15 @@ class Simulator:
             candidate = Pose(
                 zone.x + radius * math.cos(angle), zone.y + radius * math.sin(angle), yaw
             )
-            if self.fits(candidate):
+            if self.fits(candidate) and self._clear_of_movers(candidate):
                 self._pose = candidate
                 return candidate
         raise WorldError("no start zone has room for the robot's bumper")
+
+    def _clear_of_movers(self, pose: Pose) -> bool:
+        if self.movers is None:
+            return True
+        return self.movers.gap(pose.x, pose.y, pose.yaw, self._bumper) > MOVER_STEP_M
 
     # -- sensing -------------------------------------------------------------
     def scan(self) -> NDArray[np.float64]:
@@ -227,12 +234,20 @@ class Simulator:
         move = slipped(self._moves[int(decision)], self.realism.motion, self.rng)
         ends, hit, travelled = self._sweep(start.as_array()[None], move[None])
         end, collided, length = Pose.from_array(ends[0]), bool(hit[0]), float(travelled[0])
+        linear, angular = float(move[0]), float(move[1])
+        if self.movers is not None:
+            # The movers move on through the move; the first contact with one, if it comes
+            # before any with a wall or box, ends it.
+            upto = length / linear if linear > 0 else float(not collided)
+            m = self.movers.sweep(start, linear, angular, upto, self._bumper, self.robot.loops)
+            if m >= 0:
+                end, collided, length = advance(start, Move(linear, angular), m), True, linear * m
         if self.goal_point is None:
             self._pose = end
             return StepResult(decision, start, end, collided, length, self.at_goal(end))
         # A goal point: the move stops where the robot first comes within its tolerance,
         # if that is before any contact.
-        g, (linear, angular) = self.goal_point, (float(move[0]), float(move[1]))
+        g = self.goal_point
         upto = length / linear if linear > 0 else 0.0
         f = arrival_fraction(start.x, start.y, start.yaw, linear, angular, upto, g.x, g.y, g.r)
         if f > 0:

@@ -3,8 +3,9 @@
 Worlds round-trip through JSON; loading validates every field and names the one at
 fault. A world with only the paper's parts (size, boxes, start zones) is written as
 ``selfnav-world/1``, byte for byte as before, so its ``world_id`` never changes; one
-with a goal point, a map frame (built from a building's map, :mod:`selfnav.sim.maps`)
-or a layout kind is written as ``selfnav-world/2``, which adds those optional keys.
+with a goal point, a map frame (built from a building's map, :mod:`selfnav.sim.maps`),
+a layout kind or moving obstacles (:mod:`selfnav.sim.movers`) is written as
+``selfnav-world/2``, which adds those optional keys.
 Both formats are read. The paper's arena comes from
 :func:`selfnav.sim.worldgen.arena_layout` (``World.generate``).
 """
@@ -13,6 +14,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -27,16 +29,28 @@ from selfnav.sim import maps
 from selfnav.sim.collision import as_points, clearance_many
 from selfnav.sim.geometry import point_polygon_distance
 from selfnav.sim.obstacles import Obstacles, box_polygons
-from selfnav.sim.shapes import Box, Goal, MapFrame, StartZone, WorldError, number, record
+from selfnav.sim.shapes import (
+    MOVER_SHAPES,
+    Box,
+    Goal,
+    MapFrame,
+    Mover,
+    StartZone,
+    WorldError,
+    number,
+    record,
+)
 from selfnav.sim.worldgen import ArenaConfig, arena_layout
 
 #: The paper's format: size, boxes, start zones.
 FORMAT = "selfnav-world/1"
-#: Adds the optional ``goal``, ``map_frame`` and ``kind``.
+#: Adds the optional ``goal``, ``map_frame``, ``kind`` and ``movers``.
 FORMAT_V2 = "selfnav-world/2"
 FORMATS = (FORMAT, FORMAT_V2)
 _V1_KEYS = {"format", "width", "length", "boxes", "start_zones"}
-_V2_KEYS = _V1_KEYS | {"goal", "map_frame", "kind"}
+_V2_KEYS = _V1_KEYS | {"goal", "map_frame", "kind", "movers"}
+#: The fields of each mover shape in a world file.
+_MOVER_FIELDS = {"disc": ("x", "y", "r", "vx", "vy"), "box": ("x", "y", "w", "h", "vx", "vy")}
 _TOL = 1e-9
 
 
@@ -55,6 +69,8 @@ class World:
             reached at the far wall, as in the paper).
         frame: for a world built from a map, where it sits in the map's frame.
         kind: the layout it was generated as (``office``, ``maze``, ...), or None.
+        movers: obstacles moving at constant velocities, at time 0 (none by default);
+            each starts clear of every box, wall and start zone.
     """
 
     width: float
@@ -64,10 +80,12 @@ class World:
     goal: Goal | None = None
     frame: MapFrame | None = None
     kind: str | None = None
+    movers: tuple[Mover, ...] = ()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "boxes", tuple(self.boxes))
         object.__setattr__(self, "start_zones", tuple(self.start_zones))
+        object.__setattr__(self, "movers", tuple(self.movers))
         self._validate()
         # Plain floats everywhere, so a world typed with ints (or numpy scalars) serialises
         # to the same canonical bytes as the equal world typed with floats.
@@ -87,6 +105,16 @@ class World:
         if self.frame is not None:
             f = self.frame
             object.__setattr__(self, "frame", MapFrame(float(f.x), float(f.y), float(f.yaw)))
+        object.__setattr__(
+            self,
+            "movers",
+            tuple(
+                Mover(
+                    m.shape, *(float(getattr(m, k)) for k in ("x", "y", "vx", "vy", "r", "w", "h"))
+                )
+                for m in self.movers
+            ),
+        )
 
     # -- validation -------------------------------------------------------------
     def _validate(self) -> None:
@@ -150,6 +178,28 @@ class World:
                 number(getattr(self.frame, name), f"map_frame.{name}")
         if self.kind is not None and not (isinstance(self.kind, str) and self.kind):
             raise WorldError(f"kind: expected a non-empty string, got {self.kind!r}")
+        for i, mover in enumerate(self.movers):
+            self._validate_mover(i, mover)
+
+    def _validate_mover(self, i: int, m: Mover) -> None:
+        where = f"movers[{i}]"
+        if m.shape not in MOVER_SHAPES:
+            raise WorldError(f"{where}.shape: expected one of {MOVER_SHAPES}, got {m.shape!r}")
+        for name in _MOVER_FIELDS[m.shape]:
+            number(getattr(m, name), f"{where}.{name}")
+            if name in ("r", "w", "h") and getattr(m, name) <= 0:
+                raise WorldError(f"{where}.{name}: size must be > 0, got {getattr(m, name)}")
+        hx, hy = m.half_size
+        if m.x - hx < 0 or m.x + hx > self.width or m.y - hy < 0 or m.y + hy > self.length:
+            raise WorldError(f"{where}: mover at ({m.x}, {m.y}) reaches outside the arena")
+        # The bounding circle must start clear of boxes and start zones, so its first
+        # moves and the robot's first reset are well defined.
+        reach = math.hypot(hx, hy) if m.shape == "box" else m.r
+        if self.clearance(np.array([[m.x, m.y]]))[0] <= reach:
+            raise WorldError(f"{where}: mover at ({m.x}, {m.y}) overlaps a box or wall")
+        for k, zone in enumerate(self.start_zones):
+            if math.hypot(m.x - zone.x, m.y - zone.y) <= zone.r + reach:
+                raise WorldError(f"{where}: mover at ({m.x}, {m.y}) overlaps start_zones[{k}]")
 
     # -- geometry ---------------------------------------------------------------
     @cached_property
@@ -175,6 +225,7 @@ class World:
     def format(self) -> str:
         """``selfnav-world/1`` unless the world uses a part only version 2 has."""
         v2 = self.goal is not None or self.frame is not None or self.kind is not None
+        v2 = v2 or bool(self.movers)
         return FORMAT_V2 if v2 else FORMAT
 
     def to_dict(self) -> dict[str, Any]:
@@ -192,6 +243,11 @@ class World:
             out["map_frame"] = {"x": self.frame.x, "y": self.frame.y, "yaw": self.frame.yaw}
         if self.kind is not None:
             out["kind"] = self.kind
+        if self.movers:
+            out["movers"] = [
+                {"shape": m.shape, **{k: getattr(m, k) for k in _MOVER_FIELDS[m.shape]}}
+                for m in self.movers
+            ]
         return out
 
     @classmethod
@@ -238,6 +294,7 @@ class World:
             goal=goal,
             frame=frame,
             kind=kind,
+            movers=_movers(data.get("movers", [])),
         )
 
     def to_json(self) -> str:
@@ -311,3 +368,20 @@ class World:
         except WorldError as exc:
             raise WorldError(f"{path}: {exc}") from None
         return cls(**parts)
+
+
+def _movers(raw: Any) -> tuple[Mover, ...]:
+    """The ``movers`` list of a world file, each checked for its shape's fields."""
+    if not isinstance(raw, list):
+        raise WorldError(f"movers: expected a list, got {type(raw).__name__}")
+    out = []
+    for i, item in enumerate(raw):
+        where = f"movers[{i}]"
+        if not isinstance(item, dict):
+            raise WorldError(f"{where}: expected an object, got {type(item).__name__}")
+        shape = item.get("shape")
+        if shape not in _MOVER_FIELDS:
+            raise WorldError(f"{where}.shape: expected one of {MOVER_SHAPES}, got {shape!r}")
+        rest = {k: v for k, v in item.items() if k != "shape"}
+        out.append(Mover(shape, **record(rest, where, _MOVER_FIELDS[shape], {})))
+    return tuple(out)

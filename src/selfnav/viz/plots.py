@@ -14,7 +14,7 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection, PatchCollection
 from matplotlib.figure import Figure
-from matplotlib.patches import Circle, Polygon
+from matplotlib.patches import Circle, Polygon, Rectangle
 from numpy.typing import NDArray
 
 from selfnav import atomic
@@ -61,6 +61,15 @@ def draw_arena(ax: Axes, world: World, tiles: bool = False) -> None:
     for i, zone in enumerate(world.start_zones):
         ax.add_patch(Circle((zone.x, zone.y), zone.r, facecolor="white", edgecolor="black", lw=0.6))
         ax.text(zone.x, zone.y, str(i), ha="center", va="center", fontsize=5, clip_on=True)
+    for m in world.movers:  # where they start, and which way they go
+        hx, hy = m.half_size
+        shape = (
+            Circle((m.x, m.y), m.r, fill=False, edgecolor="tab:orange", lw=0.8)
+            if m.shape == "disc"
+            else Rectangle((m.x - hx, m.y - hy), 2 * hx, 2 * hy, fill=False, edgecolor="tab:orange")
+        )
+        ax.add_patch(shape)
+        ax.arrow(m.x, m.y, m.vx, m.vy, color="tab:orange", width=0.02, length_includes_head=True)
     if world.goal is not None:
         g = world.goal
         ax.add_patch(Circle((g.x, g.y), g.r, facecolor="tab:green", edgecolor="black", lw=0.6))

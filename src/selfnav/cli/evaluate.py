@@ -1,4 +1,5 @@
-"""``selfnav evaluate``: the paper's protocol for one controller (SPEC section 9).
+"""``selfnav evaluate``: the paper's protocol for one controller (SPEC section 9), or
+(``--suite``) the generalisation table of many (:mod:`selfnav.evaluation.suite`).
 
 Writes ``metrics.json`` (direction, north time and collision avoidance as
 ``{"mean", "std"}`` fractions, per-seed figures, goal arrivals, resets; unseen
@@ -23,7 +24,11 @@ from selfnav.cli.args import (
 )
 from selfnav.cli.world import with_goal, zone
 from selfnav.evaluation.protocol import PAPER_DECISIONS
+from selfnav.evaluation.suite import MOTIONS, WORLDS
 from selfnav.sim.realism import PROFILES
+
+#: Moves per run in a --suite cell unless --decisions says otherwise.
+SUITE_DECISIONS = 200
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -35,17 +40,20 @@ def register(sub: argparse._SubParsersAction) -> None:
         ".onnx file, or one of expert, greedy, potential-field, random, vfh.",
     )
     p.add_argument(
-        "controller", metavar="CONTROLLER", help="model directory, .onnx file, or controller name"
+        "controller",
+        metavar="CONTROLLER",
+        nargs="*",
+        help="model directory, .onnx file, or controller name (with --suite: any number, "
+        "added to expert, vfh, potential-field and greedy)",
     )
     p.add_argument("--out", type=output_path, required=True, metavar="DIR", help="output directory")
     p.add_argument("--output-bias", type=finite, metavar="X", help="CNN output bias x (0..0.25)")
     p.add_argument(
         "--decisions",
         type=positive_int,
-        default=PAPER_DECISIONS,
-        help=f"moves per run ({PAPER_DECISIONS})",
+        help=f"moves per run ({PAPER_DECISIONS}; --suite: {SUITE_DECISIONS})",
     )
-    p.add_argument("--seeds", type=positive_int, default=5, help="runs, seeds 0..N-1 (5)")
+    p.add_argument("--seeds", type=positive_int, help="runs, seeds 0..N-1 (5; --suite: 1)")
     p.add_argument("--world", type=Path, metavar="W.json", help="world (default arena seed 0)")
     p.add_argument("--world-seed", type=int, default=0, help="default arena's seed (0)")
     p.add_argument(
@@ -79,9 +87,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--start",
         choices=("random", "initial"),
-        default="random",
         help="where episodes start after a reset: the paper's random start zones (default) "
-        "or the initial start zone, facing the goal",
+        "or the initial start zone, facing the goal (--suite's default)",
     )
     p.add_argument("--shield", action="store_true", help="run a model behind the safety shield")
     p.add_argument(
@@ -101,7 +108,75 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--workers", type=positive_int, help="worker processes (default: min(runs, CPUs))"
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    g = p.add_argument_group("generalisation table (--suite)")
+    g.add_argument(
+        "--suite",
+        action="store_true",
+        help="every controller x world kind x realism x static/moving: suite.json, suite.csv, "
+        "suite.md, suite.png",
+    )
+    g.add_argument(
+        "--suite-worlds", type=_names, default=WORLDS, metavar="K1,K2", help="world kinds (all)"
+    )
+    g.add_argument(
+        "--suite-realism", type=_names, default=PROFILES, metavar="R1,R2", help="profiles (all)"
+    )
+    g.add_argument(
+        "--suite-motion", type=_names, default=MOTIONS, metavar="static,moving", help="(both)"
+    )
+    g.add_argument(
+        "--suite-movers",
+        type=positive_int,
+        default=4,
+        metavar="N",
+        help="people in the moving worlds (4)",
+    )
+    g.add_argument(
+        "--no-builtins",
+        action="store_true",
+        help="only the CONTROLLERs given, not expert, vfh, potential-field and greedy",
+    )
     p.set_defaults(func=run)
+
+
+def _names(text: str) -> tuple[str, ...]:
+    return tuple(k.strip() for k in text.split(",") if k.strip())
+
+
+def run_suite_command(args: argparse.Namespace) -> int:
+    """``--suite``: the generalisation table into ``--out``."""
+    from selfnav.evaluation.suite import CONTROLLERS, run_suite, save_suite
+    from selfnav.viz.suite import plot_suite
+
+    for flag in ("world", "goal", "output_bias"):
+        if getattr(args, flag) is not None:
+            raise ValueError(f"--{flag.replace('_', '-')} does not apply to --suite")
+    if args.layouts or args.unseen_worlds or args.movers or args.realism != "none":
+        raise ValueError(
+            "--layouts, --unseen-worlds, --movers and --realism do not apply to "
+            "--suite (use --suite-worlds, --suite-movers, --suite-realism)"
+        )
+    controllers = [*(() if args.no_builtins else CONTROLLERS), *args.controller]
+    if not controllers:
+        raise ValueError("--no-builtins needs at least one CONTROLLER")
+    workers = capped_workers("evaluate", args.workers) if args.workers else 1
+    suite = run_suite(
+        controllers,
+        args.suite_worlds,
+        args.suite_realism,
+        args.suite_motion,
+        movers=args.suite_movers,
+        seeds=args.seeds or 1,
+        decisions=args.decisions or SUITE_DECISIONS,
+        start=args.start or "initial",
+        workers=workers,
+        progress=not args.quiet,
+    )
+    files = save_suite(suite, args.out)
+    files["png"] = plot_suite(suite.rows(), Path(args.out) / "suite.png")
+    print(suite.markdown(), end="")
+    print(f"wrote {', '.join(str(f) for f in files.values())} in {suite.seconds:.1f} s")
+    return 0
 
 
 def run(args: argparse.Namespace) -> int:
@@ -110,6 +185,16 @@ def run(args: argparse.Namespace) -> int:
     from selfnav.viz.plots import plot_trajectories
 
     check_output_dir(args.out)
+    if args.suite:
+        return run_suite_command(args)
+    if len(args.controller) != 1:
+        raise ValueError(
+            f"give one CONTROLLER (got {len(args.controller)}); several go with --suite"
+        )
+    args.controller = args.controller[0]
+    args.decisions = args.decisions or PAPER_DECISIONS
+    args.seeds = args.seeds or 5
+    args.start = args.start or "random"
     options = {}
     if args.output_bias is not None:
         if args.output_bias < 0:

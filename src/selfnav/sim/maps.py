@@ -39,6 +39,9 @@ UNKNOWN = ("occupied", "free")
 DEFAULT_START_RADIUS_M = 0.5
 #: Goal tolerance when a goal is given as a point, metres.
 DEFAULT_GOAL_RADIUS_M = 0.5
+#: A small office floor (10 x 24 m, a goal point at its north end) shipped for tests and
+#: ``selfnav evaluate --suite``.
+SAMPLE_MAP = Path(__file__).with_name("sample_map") / "floor.yaml"
 _REQUIRED = ("image", "resolution", "origin", "occupied_thresh", "free_thresh")
 
 

@@ -4,6 +4,7 @@ world file; draw it (Figure A1 for the paper's arena)."""
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 from pathlib import Path
 
@@ -59,13 +60,30 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--goal",
         type=zone,
         metavar="X,Y[,R]",
-        help=f"map: the goal point and tolerance (R default {maps.DEFAULT_GOAL_RADIUS_M:g} m)",
+        help="the goal point and tolerance, in the map's frame for --from-map, else the "
+        f"world's (R default {maps.DEFAULT_GOAL_RADIUS_M:g} m); the robot stops within R of it",
     )
     p.add_argument(
         "--unknown",
         choices=maps.UNKNOWN,
         default="occupied",
         help="map: what cells neither free nor occupied are (default: occupied)",
+    )
+    p.add_argument(
+        "--movers",
+        type=int,
+        default=0,
+        metavar="N",
+        help="add N moving obstacles at seeded places and headings (seed --seed)",
+    )
+    p.add_argument(
+        "--mover-speed", type=float, default=0.8, metavar="M_S", help="their speed, m/s (0.8)"
+    )
+    p.add_argument(
+        "--mover-shape",
+        choices=("disc", "box", "mixed"),
+        default="disc",
+        help="people (disc, 0.25 m radius), 0.6 m boxes, or both in turn (default: disc)",
     )
     p.add_argument("--png", type=Path, help="also draw the world (the paper's Figure A1)")
     p.add_argument("--tiles", action="store_true", help="draw the 0.5 m floor tiles")
@@ -77,7 +95,7 @@ def check(path: Path) -> World:
     way through free space to the goal end (goal bearing 0). Prints a report; raises on
     the first problem."""
     from selfnav.sim.shapes import WorldError
-    from selfnav.sim.usability import goal_reachable, zone_problems
+    from selfnav.sim.usability import goal_point_problem, goal_reachable, zone_problems
 
     world = World.load(path)
     print(
@@ -91,12 +109,28 @@ def check(path: Path) -> World:
     if problems:
         raise WorldError(f"{path}: not usable: {problems[0]}")
     print(f"{path}: the robot's bumper fits in all {len(world.start_zones)} start zones")
+    g = world.goal
+    no_room = goal_point_problem(world)
+    if no_room:
+        raise WorldError(f"{path}: not usable: {no_room}")
+    target = "the goal end (north)" if g is None else f"the goal point ({g.x:g}, {g.y:g})"
     if not goal_reachable(world):
         raise WorldError(
-            f"{path}: not usable: no way through free space from the start zones to the goal end"
+            f"{path}: not usable: no way through free space from the start zones to {target}"
         )
-    print(f"{path}: the goal end (north) is reachable from the start zones")
+    if g is not None:
+        print(f"{path}: the robot's bumper fits within {g.r:g} m of the goal point")
+    print(f"{path}: {target} is reachable from the start zones")
     return world
+
+
+def with_goal(world: World, raw: tuple[float, float, float | None]) -> World:
+    """``world`` with the goal point ``--goal X,Y[,R]`` (world coordinates; validated:
+    one inside a box or outside the arena is refused, naming it)."""
+    from selfnav.sim import maps
+    from selfnav.sim.shapes import Goal
+
+    return dataclasses.replace(world, goal=Goal(*_with_radius(raw, maps.DEFAULT_GOAL_RADIUS_M)))
 
 
 def _with_radius(raw: tuple[float, float, float | None], default: float):
@@ -108,8 +142,12 @@ def run(args: argparse.Namespace) -> int:
 
     if args.check and args.from_map:
         raise ValueError("--check cannot be combined with --from-map")
-    if (args.start or args.goal) and not args.from_map:
-        raise ValueError("--start and --goal apply to --from-map")
+    if args.start and not args.from_map:
+        raise ValueError("--start applies to --from-map")
+    if args.movers and args.check:
+        raise ValueError("--movers applies to a world written with --out")
+    if args.goal and args.check:
+        raise ValueError("--goal applies to a world written with --out")
     if args.check:
         world = check(args.check)
     else:
@@ -124,6 +162,12 @@ def run(args: argparse.Namespace) -> int:
             if args.rotated and args.kind != "arena":
                 raise ValueError("--rotated applies to --kind arena")
             world = layouts.generate(args.kind, args.seed, **options)
+            if args.goal:
+                world = with_goal(world, args.goal)
+        if args.movers:
+            from selfnav.sim.movers import scatter
+
+            world = scatter(world, args.movers, args.seed, args.mover_speed, args.mover_shape)
         args.out.parent.mkdir(parents=True, exist_ok=True)
         world.save(args.out)
         print(f"wrote {args.out}: {len(world.boxes)} boxes, id {world.world_id}")

@@ -23,6 +23,7 @@ from selfnav.decision import Decision
 from selfnav.frames import Pose, goal_direction
 from selfnav.readings import check_bearings, check_scan, usable_ranges
 from selfnav.sim.lidar import LidarConfig
+from selfnav.sim.movers import scatter
 from selfnav.sim.realism import Realism
 from selfnav.sim.simulator import Simulator
 from selfnav.sim.world import World
@@ -41,7 +42,9 @@ class ArenaEnv(gym.Env):
         observation: ``"image2"`` (uint8 (2, 67)), ``"image1"`` (uint8 (1, 67)) or
             ``"ranges"`` (a dict of float32 ranges clipped to [0, max range] - +inf and
             NaN as max range, -inf as 0 - and the compass bearing in degrees).
-        reward: ``"progress"``: metres gained along the goal bearing each decision,
+        reward: ``"progress"``: metres gained along the goal bearing (towards the
+            world's goal point, if it has one: the compass row then shows its bearing
+            and an episode ends within its tolerance) each decision,
             minus ``collision_penalty`` on a collision, plus ``goal_bonus`` at the goal
             end; ``"sparse"``: only the penalty and the bonus.
         collision_penalty: subtracted on a collision.
@@ -54,6 +57,10 @@ class ArenaEnv(gym.Env):
         deskew: observe each scan de-skewed from odometry (with a realism whose scans
             take time, they are skewed along the robot's motion).
         render_mode: None or ``"rgb_array"`` (a top-down picture around the robot).
+        movers: add this many people walking through the world
+            (:func:`selfnav.sim.movers.scatter`, seed 0); a world's own movers are kept.
+            Every ``reset`` starts them again from where they were at time 0, so an
+            episode is fixed by its seed.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}  # noqa: RUF012 (gymnasium's API)
@@ -71,6 +78,7 @@ class ArenaEnv(gym.Env):
         render_mode: str | None = None,
         realism: Realism | str | None = None,
         deskew: bool = False,
+        movers: int = 0,
     ) -> None:
         if observation not in ("image2", "image1", "ranges"):
             raise ValueError(
@@ -90,6 +98,8 @@ class ArenaEnv(gym.Env):
         if isinstance(world, str):
             world = World.load(world)
         self.world = world if world is not None else World.generate(seed=world_seed)
+        if movers:
+            self.world = scatter(self.world, movers, seed=0)
         self.sim = Simulator(
             self.world,
             lidar=lidar,
@@ -128,6 +138,8 @@ class ArenaEnv(gym.Env):
         pose = _reset_pose(options)
         super().reset(seed=seed)
         self.sim.rng = self.np_random  # every draw comes from the env's own generator
+        if self.sim.movers is not None:
+            self.sim.movers.restart()
         self.sim.reset(pose)
         return self._observe(), self._info()
 
@@ -135,8 +147,7 @@ class ArenaEnv(gym.Env):
         if not self.action_space.contains(action):
             raise ValueError(f"action must be 0 (straight), 1 (left) or 2 (right), got {action!r}")
         result = self.sim.step(Decision(int(action) + 1))
-        moved = result.pose.as_array()[:2] - result.start.as_array()[:2]
-        reward = 0.0 if self.reward_kind == "sparse" else float(self._goal_axis @ moved)
+        reward = 0.0 if self.reward_kind == "sparse" else self._progress(result.start, result.pose)
         if result.collided:
             reward -= self.collision_penalty
         if result.reached_goal:
@@ -164,6 +175,13 @@ class ArenaEnv(gym.Env):
         return render_rgb(self.world, self.sim.pose, self._ranges, self.sim.lidar.config)
 
     # -- helpers ---------------------------------------------------------------
+    def _progress(self, start: Pose, end: Pose) -> float:
+        """Metres gained along the goal bearing, or towards the goal point."""
+        g = self.sim.goal_point
+        if g is None:
+            return float(self._goal_axis @ (end.as_array()[:2] - start.as_array()[:2]))
+        return math.hypot(start.x - g.x, start.y - g.y) - math.hypot(end.x - g.x, end.y - g.y)
+
     def _observe(self) -> Any:
         self._ranges = self.sim.scan()
         self._bearing = self.sim.bearing_deg
@@ -175,7 +193,7 @@ class ArenaEnv(gym.Env):
         return scan_to_image(
             self._ranges,
             self._bearing,
-            self.sim.goal_bearing_deg,
+            self.sim.target_bearing_deg(),
             rows=rows,
             lidar=self.sim.lidar.config,
         )
@@ -183,7 +201,7 @@ class ArenaEnv(gym.Env):
     def _sensor_fault(self) -> str | None:
         try:
             check_scan(self._ranges, self.sim.lidar.config.beams)
-            check_bearings(self._bearing, self.sim.goal_bearing_deg)
+            check_bearings(self._bearing, self.sim.target_bearing_deg())
         except ValueError as exc:
             return str(exc)
         return None

@@ -32,6 +32,7 @@ from selfnav.evaluation.metrics import HEADLINE, STANDARD, RunMetrics, run_metri
 from selfnav.evaluation.rollout import START_MODES, Trajectory, drive
 from selfnav.pools import process_pool
 from selfnav.sim.arena_variants import generate_layout, turn_to_goal
+from selfnav.sim.movers import scatter
 from selfnav.sim.shortest import ShortestPaths
 from selfnav.sim.simulator import Simulator
 from selfnav.sim.world import World
@@ -46,12 +47,13 @@ _SHORTEST: dict[tuple[str, float, float], ShortestPaths] = {}
 
 
 def shortest_paths(world: World, bumper_radius_m: float, goal_bearing_deg: float) -> ShortestPaths:
-    """The (cached) shortest-path field of a world for SPL."""
+    """The (cached) shortest-path field of a world for SPL: to its goal point if it has
+    one (the world id covers the point), else to the goal end along the bearing."""
     key = (world.world_id, float(bumper_radius_m), float(goal_bearing_deg))
     if key not in _SHORTEST:
         if len(_SHORTEST) > 32:
             _SHORTEST.clear()
-        _SHORTEST[key] = ShortestPaths(world, bumper_radius_m, goal_bearing_deg)
+        _SHORTEST[key] = ShortestPaths(world, bumper_radius_m, goal_bearing_deg, goal=world.goal)
     return _SHORTEST[key]
 
 
@@ -139,6 +141,7 @@ class Evaluation:
     layouts: list[str] = field(default_factory=list)
     realism: str = "none"
     deskew: bool = False
+    movers: int = 0
 
     def report(self) -> dict[str, Any]:
         """The figures as JSON: headline mean/std, totals, per-seed and unseen worlds."""
@@ -156,6 +159,11 @@ class Evaluation:
             out["realism"] = self.realism
         if self.deskew:
             out["deskew"] = True
+        if self.movers:  # absent for static worlds, as before movers existed
+            out["movers"] = self.movers
+        if self.world.goal is not None:  # absent for a goal bearing, as before goal points
+            g = self.world.goal
+            out["goal"] = {"x": g.x, "y": g.y, "r": g.r}
         out.update(summarise([r.metrics for r in self.runs]))
         out["per_seed"] = [_per_run(r) for r in self.runs]
         if self.unseen:
@@ -200,6 +208,9 @@ class Evaluation:
             f"{self.controller}: {len(self.seeds)} seeds x {self.decisions} decisions, "
             f"{self.start} starts"
         )
+        if self.world.goal is not None:
+            g = self.world.goal
+            title += f", goal point ({g.x:g}, {g.y:g}) within {g.r:g} m"
         lines = [title, head]
         for label, ident, s in rows:
             cells = []
@@ -246,6 +257,7 @@ def evaluate(
     turn_worlds: bool = False,
     realism: str = "none",
     deskew: bool = False,
+    movers: int = 0,
 ) -> Evaluation:
     """Run the protocol for each seed on ``world`` (default arena) and on unseen worlds.
 
@@ -266,6 +278,8 @@ def evaluate(
             ``harsh``); seeded by each run's seed.
         deskew: the controller sees each scan de-skewed from odometry (a profile
             whose scans take time skews them along the robot's motion).
+        movers: add this many people (moving discs) to every world, placed and headed
+            by :func:`selfnav.sim.movers.scatter` with seed 0.
     """
     from selfnav.sim.realism import Realism
 
@@ -292,6 +306,9 @@ def evaluate(
         if generated:
             world = turn_to_goal(world, goal_bearing_deg)
     worlds = [world, *others]
+    if movers:
+        worlds = [scatter(w, movers, seed=0) for w in worlds]
+        world = worlds[0]
     jobs = [
         (controller, options, w.to_dict(), s, decisions, goal_bearing_deg, start, realism, deskew)
         for w in worlds
@@ -324,6 +341,7 @@ def evaluate(
         layouts=list(layouts),
         realism=realism,
         deskew=deskew,
+        movers=movers,
     )
 
 

@@ -12,6 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from selfnav.sim.lidar import Lidar, LidarConfig
+from selfnav.sim.movers import MoverField, MoverLidar, lidar_for
 from selfnav.sim.obstacles import Obstacles
 from selfnav.sim.realism import LidarRealism, nearest_beams, range_errors, urg_config
 from selfnav.sim.skew import skewed_scans
@@ -24,9 +25,17 @@ class RealLidar:
         lidar: the configured (ideal) lidar, whose beams the scans come out on.
         realism: the lidar realism.
         period_s: how long a move lasts (velocities are per move).
+        movers: the world's moving obstacles, if any (seen where they are at scan time;
+            a skewed scan sees them from the pose it ends at).
     """
 
-    def __init__(self, lidar: Lidar, realism: LidarRealism, period_s: float) -> None:
+    def __init__(
+        self,
+        lidar: Lidar,
+        realism: LidarRealism,
+        period_s: float,
+        movers: MoverField | None = None,
+    ) -> None:
         self.lidar = lidar
         self.realism = realism
         self.period_s = period_s
@@ -34,7 +43,7 @@ class RealLidar:
         self._index: NDArray[np.intp] | None = None
         if realism.urg_beams:
             urg = urg_config(lidar.config)
-            self._cast = Lidar(lidar.obstacles, urg)
+            self._cast = lidar_for(lidar.obstacles, urg, movers)
             self._index = nearest_beams(urg, lidar.config)
 
     @classmethod
@@ -58,6 +67,9 @@ class RealLidar:
         poses = np.ascontiguousarray(poses, dtype=np.float64)
         if velocity is not None and self.scan_time_s > 0:
             ranges = skewed_scans(self._cast, poses, velocity, self.scan_time_s, self.period_s)
+            if isinstance(self._cast, MoverLidar):
+                for row, (x, y, yaw) in zip(ranges, poses, strict=True):
+                    self._cast.overlay(row, x, y, yaw)
         else:
             ranges = self._cast.scan_many(poses)
         if self._index is not None:

@@ -18,11 +18,13 @@ from selfnav.decision import Decision
 from selfnav.frames import Pose, bearing_to_yaw, goal_direction
 from selfnav.sim.collision import rectangle_clearance, sweep_many
 from selfnav.sim.compass import CompassConfig, read_bearing_deg
-from selfnav.sim.kinematics import RobotConfig
+from selfnav.sim.goals import arrival_fraction, bearing_to_point_deg
+from selfnav.sim.kinematics import Move, RobotConfig, advance
 from selfnav.sim.lidar import Lidar, LidarConfig
+from selfnav.sim.movers import MOVER_STEP_M, MoverField, lidar_for
 from selfnav.sim.real_lidar import RealLidar
 from selfnav.sim.realism import Realism, disturbance_deg, slipped
-from selfnav.sim.shapes import WorldError
+from selfnav.sim.shapes import Goal, WorldError
 from selfnav.sim.skew import deskew
 from selfnav.sim.usability import check_usable, zone_room
 from selfnav.sim.world import World
@@ -41,7 +43,8 @@ class StepResult:
         pose: pose after it: the end of the arc, or the point of first contact.
         collided: whether the bumper touched anything anywhere along the arc.
         path_length_m: distance the robot centre actually travelled.
-        reached_goal: whether the robot ended within the goal margin of the far wall.
+        reached_goal: whether the robot ended within the goal margin of the far wall, or
+            (with a goal point) stopped on coming within its tolerance.
     """
 
     decision: Decision
@@ -62,6 +65,11 @@ class Simulator:
     With a scan that takes time (``scan_time_ms``), :meth:`scan` is skewed along the
     command the robot was driving; ``deskew`` undoes that from odometry (the
     commanded arc) before the scan is returned, as a controller's input would be.
+
+    ``goal`` (default: the world's own ``goal``) is a goal point: the robot then
+    steers for the bearing to it (:meth:`target_bearing_deg`) and a move stops where
+    the robot comes within its tolerance (:mod:`selfnav.sim.goals`). Without one the
+    goal is ``goal_bearing_deg``, reached at the far wall, as in the paper.
     """
 
     def __init__(
@@ -76,15 +84,19 @@ class Simulator:
         goal_margin_m: float = GOAL_MARGIN_M,
         realism: Realism | str | None = None,
         deskew: bool = False,
+        goal: Goal | None = None,
     ) -> None:
         if not math.isfinite(goal_bearing_deg):
             raise ValueError(f"goal_bearing_deg must be finite, got {goal_bearing_deg!r}")
         self.world = world
         self.robot = robot or RobotConfig()
         self._bumper = self.robot.bumper_array()
-        self.lidar = Lidar(world.obstacles, lidar)
+        self.movers = MoverField(world.movers, world.obstacles) if world.movers else None
+        self.lidar = lidar_for(world.obstacles, lidar, self.movers)
         self.realism = Realism.parse(realism)
-        self._real = RealLidar(self.lidar, self.realism.lidar, self.robot.decision_period_s)
+        self._real = RealLidar(
+            self.lidar, self.realism.lidar, self.robot.decision_period_s, self.movers
+        )
         self.deskew = bool(deskew)
         # The command driving the wheels (slipped) and what odometry measures of it.
         self._driving = np.zeros(2)
@@ -92,6 +104,7 @@ class Simulator:
         self.compass = compass or CompassConfig()
         self.goal_bearing_deg = float(goal_bearing_deg)
         self.goal_margin_m = goal_margin_m
+        self.goal_point: Goal | None = goal if goal is not None else world.goal
         self.rng = np.random.default_rng(seed)
         self._moves = self.robot.move_table()
         gx, gy = goal_direction(self.goal_bearing_deg)
@@ -166,10 +179,15 @@ class Simulator:
             candidate = Pose(
                 zone.x + radius * math.cos(angle), zone.y + radius * math.sin(angle), yaw
             )
-            if self.fits(candidate):
+            if self.fits(candidate) and self._clear_of_movers(candidate):
                 self._pose = candidate
                 return candidate
         raise WorldError("no start zone has room for the robot's bumper")
+
+    def _clear_of_movers(self, pose: Pose) -> bool:
+        if self.movers is None:
+            return True
+        return self.movers.gap(pose.x, pose.y, pose.yaw, self._bumper) > MOVER_STEP_M
 
     # -- sensing -------------------------------------------------------------
     def scan(self) -> NDArray[np.float64]:
@@ -192,8 +210,21 @@ class Simulator:
         return self._real.scan_many(poses, self.rng)
 
     # -- motion --------------------------------------------------------------
+    def target_bearing_deg(self, pose: Pose | None = None) -> float:
+        """The bearing to steer for from ``pose`` (default: the robot's): to the goal point
+        when there is one, else the goal bearing."""
+        g = self.goal_point
+        if g is None:
+            return self.goal_bearing_deg
+        p = pose or self._pose
+        return bearing_to_point_deg(p.x, p.y, g.x, g.y)
+
     def at_goal(self, pose: Pose) -> bool:
-        """Whether ``pose`` is within the goal margin of the far wall along the goal bearing."""
+        """Whether ``pose`` is within the goal point's tolerance, or (without one) within
+        the goal margin of the far wall along the goal bearing."""
+        if self.goal_point is not None:
+            g = self.goal_point
+            return math.hypot(pose.x - g.x, pose.y - g.y) <= g.r
         gx, gy = self._goal_axis
         return gx * pose.x + gy * pose.y >= self._goal_limit
 
@@ -208,16 +239,49 @@ class Simulator:
         nominal = self._moves[int(decision)]
         move = slipped(nominal, self.realism.motion, self.rng)
         late = self.realism.motion.latency_ms / 1000.0 / self.robot.decision_period_s
-        pieces = [move] if late == 0 else [self._driving * late, move * (1.0 - late)]
-        pose, hit, travelled = start.as_array()[None], False, 0.0
-        for piece in pieces:
-            ends, hits, lengths = self._sweep(pose, piece[None])
-            pose, hit, travelled = ends, bool(hits[0]), travelled + float(lengths[0])
-            if hit:
+        # the control loops each piece lasts (movers move on by loops); at least one each
+        first = min(max(round(late * self.robot.loops), 1), self.robot.loops - 1)
+        pieces = (
+            [(move, self.robot.loops)]
+            if late == 0
+            else [(self._driving * late, first), (move * (1.0 - late), self.robot.loops - first)]
+        )
+        pose, collided, travelled, arrived = start, False, 0.0, False
+        for arc, loops in pieces:
+            pose, collided, length, arrived = self._drive(pose, arc, loops)
+            travelled += length
+            if collided or arrived:
                 break
-        self._pose = Pose.from_array(pose[0])
-        self._driving, self._odometry = (np.zeros(2), np.zeros(2)) if hit else (move, nominal)
-        return StepResult(decision, start, self._pose, hit, travelled, self.at_goal(self._pose))
+        self._pose = pose
+        self._driving, self._odometry = (
+            (np.zeros(2), np.zeros(2)) if collided else (move, nominal)
+        )
+        if self.goal_point is None:
+            arrived = self.at_goal(pose)
+        return StepResult(decision, start, pose, collided, travelled, arrived)
+
+    def _drive(self, start: Pose, arc: NDArray, loops: int) -> tuple[Pose, bool, float, bool]:
+        """Drive one arc over ``loops`` control loops: the end, whether it touched
+        something, the length driven, and whether it came within a goal point's
+        tolerance (then it stops there, if before any contact)."""
+        ends, hit, travelled = self._sweep(start.as_array()[None], arc[None])
+        end, collided, length = Pose.from_array(ends[0]), bool(hit[0]), float(travelled[0])
+        linear, angular = float(arc[0]), float(arc[1])
+        if self.movers is not None:
+            # The movers move on through the arc; the first contact with one, if it comes
+            # before any with a wall or box, ends it.
+            upto = length / linear if linear > 0 else float(not collided)
+            m = self.movers.sweep(start, linear, angular, upto, self._bumper, loops)
+            if m >= 0:
+                end, collided, length = advance(start, Move(linear, angular), m), True, linear * m
+        g = self.goal_point
+        if g is None:
+            return end, collided, length, False
+        upto = length / linear if linear > 0 else 0.0
+        f = arrival_fraction(start.x, start.y, start.yaw, linear, angular, upto, g.x, g.y, g.r)
+        if f > 0:
+            return advance(start, Move(linear, angular), f), False, linear * f, True
+        return end, collided, length, False
 
     def _sweep(self, poses: NDArray, moves: NDArray):
         o = self.world.obstacles

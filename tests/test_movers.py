@@ -182,3 +182,21 @@ def test_the_env_restarts_movers_on_reset_so_episodes_repeat():
     first, second = episode(), episode()
     assert all(np.array_equal(a, b) for a, b in zip(first, second, strict=True))
     assert env.sim.movers is not None and len(env.world.movers) == 5
+
+
+def test_under_harsh_realism_a_mover_is_seen_in_skewed_scans_and_caught_under_latency():
+    # harsh: URG-04LX beams, a 100 ms skewed scan, slip and 200 ms actuation latency.
+    sim = Simulator(_world(_person(5.0, 14.45)), realism="harsh", seed=3)
+    sim.reset(Pose(5.0, 10.0, math.pi / 2))
+    sim.step("STRAIGHT")  # now driving: the next scan is skewed along the move
+    p = sim.pose
+    towards = math.atan2(14.45 - p.y, 5.0 - p.x) - p.yaw
+    beam = int(np.argmin(np.abs(sim.lidar.config.angles() - towards)))
+    seen = sim.scan()[beam - 4 : beam + 5]
+    nearest = math.hypot(p.x - 5.0, p.y - 14.45) - 0.25
+    assert np.any(np.abs(seen - nearest) < 0.1), (seen, nearest)
+    # A person standing 0.6 m ahead: the late, slipped move still ends at it.
+    sim = Simulator(_world(_person(5.0, 10.6)), realism="harsh", seed=3)
+    sim.reset(Pose(5.0, 10.0, math.pi / 2))
+    result = sim.step("STRAIGHT")
+    assert result.collided and result.path_length_m < 0.1

@@ -20,7 +20,7 @@ from selfnav.sim.collision import rectangle_clearance, sweep_many
 from selfnav.sim.compass import CompassConfig, read_bearing_deg
 from selfnav.sim.goals import arrival_fraction, bearing_to_point_deg
 from selfnav.sim.kinematics import Move, RobotConfig, advance
-from selfnav.sim.lidar import Lidar, LidarConfig
+from selfnav.sim.lidar import LidarConfig
 from selfnav.sim.movers import MOVER_STEP_M, MoverField, lidar_for
 from selfnav.sim.real_lidar import RealLidar
 from selfnav.sim.realism import Realism, disturbance_deg, slipped
@@ -253,9 +253,7 @@ class Simulator:
             if collided or arrived:
                 break
         self._pose = pose
-        self._driving, self._odometry = (
-            (np.zeros(2), np.zeros(2)) if collided else (move, nominal)
-        )
+        self._driving, self._odometry = (np.zeros(2), np.zeros(2)) if collided else (move, nominal)
         if self.goal_point is None:
             arrived = self.at_goal(pose)
         return StepResult(decision, start, pose, collided, travelled, arrived)

@@ -166,8 +166,10 @@ def test_output_bias_table_is_configuration():
 
 def test_output_bias_turns_the_papers_example_north(model_dirs):
     # Facing east, network output (0.45, 0.40, 0.15): argmax goes straight, x = 0.1 turns left.
-    plain = CNNController(model_dirs[1])
-    biased = CNNController(model_dirs[1], output_bias=0.1)
+    # The torch backend runs its outputs through ``_outputs`` (the numpy one decides in one
+    # compiled call, checked against it in test_fused.py).
+    plain = CNNController(model_dirs[1], backend="torch")
+    biased = CNNController(model_dirs[1], output_bias=0.1, backend="torch")
     for c in (plain, biased):
         c._outputs = lambda image: np.array([0.45, 0.40, 0.15])
     assert plain.decide(OPEN, 90.0) is Decision.STRAIGHT

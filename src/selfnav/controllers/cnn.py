@@ -23,12 +23,13 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from selfnav.data.images import DOWNSAMPLE_FACTOR, downsample
+from selfnav.data.images import DOWNSAMPLE_FACTOR, scan_pixels
 from selfnav.decision import Decision
-from selfnav.frames import SECTOR_HALF_WIDTH_DEG, heading_offset_deg, wrap_deg
+from selfnav.frames import SECTOR_HALF_WIDTH_DEG, heading_offset_deg
+from selfnav.model.fused import SECTOR_ROWS, FusedDecider
 from selfnav.model.spec import DecisionRule, ModelError
 from selfnav.model.store import Model, load_model
-from selfnav.readings import MAX_INVALID_FRACTION, check_bearings, check_scan, usable_ranges
+from selfnav.readings import MAX_INVALID_FRACTION, check_bearings, check_scan
 from selfnav.sim.lidar import LidarConfig
 
 #: Decisions in the network's output order.
@@ -148,11 +149,25 @@ class CNNController:
             beams=spec.beams, max_range_m=spec.max_range_m, fov_deg=spec.fov_deg
         )
         self._column_deg = np.degrees(self.lidar.angles()[::DOWNSAMPLE_FACTOR])
+        #: The whole decision in one compiled call (numpy backend only).
+        self._fused: FusedDecider | None = None
         if backend == "onnx":
             self._outputs = onnx_net.outputs
         elif backend == "numpy" and self.model is not None:
             net = self.model.numpy_net()
             self._outputs = net.outputs
+            table = [self.bias_table.coefficients[key] for key in SECTOR_ROWS]
+            self._fused = FusedDecider(
+                net.fused,
+                spec.heads,
+                self._column_deg,
+                spec.max_range_m,
+                spec.downsampling,
+                self.max_invalid_fraction,
+                self.output_bias,
+                np.asarray(table, dtype=np.float64),
+                self.decision_rule,
+            )
         elif backend == "torch" and self.model is not None:
             self._outputs = self._torch_outputs()
         else:
@@ -179,22 +194,32 @@ class CNNController:
     def image(self, ranges: ArrayLike, bearing_deg: float, goal_bearing_deg: float = 0.0):
         """The network's input for one scan (rows, 67) uint8, after checking the scan.
 
-        The same pixels as :func:`selfnav.data.images.scan_to_image`, computed with a
-        few precomputed tables: this runs at every decision on the robot.
+        The same pixels as :func:`selfnav.data.images.scan_to_image`, by the compiled
+        pixel rules the per-decision path runs (:func:`selfnav.data.images.scan_pixels`).
         """
+        r = self._checked(ranges, bearing_deg, goal_bearing_deg)
+        spec = self.spec
+        flat = np.zeros(1 + spec.rows * spec.width)
+        scan_pixels(
+            r,
+            float(bearing_deg),
+            float(goal_bearing_deg),
+            self._column_deg,
+            spec.max_range_m,
+            spec.downsampling == "min",
+            spec.rows,
+            self.max_invalid_fraction,
+            flat,
+        )
+        return flat[1:].astype(np.uint8).reshape(spec.rows, spec.width)
+
+    def _checked(self, ranges: ArrayLike, bearing_deg: float, goal_bearing_deg: float):
+        """One scan as float64 after the checks of :mod:`selfnav.readings` (which raise)."""
         check_bearings(bearing_deg, goal_bearing_deg)
         r = check_scan(ranges, self.lidar.beams, self.max_invalid_fraction)
         if r.ndim != 1:
             raise ValueError(f"ranges: expected one scan, got shape {r.shape}")
-        d = downsample(r, self.spec.downsampling)
-        top = self.lidar.max_range_m
-        lidar = np.floor(255.0 * usable_ranges(d, top) / top + 0.5).astype(np.uint8)
-        spec = self.spec
-        if spec.rows == 1:
-            return lidar[None, :]
-        off = np.abs(wrap_deg((bearing_deg - self._column_deg) - goal_bearing_deg))
-        compass = np.floor(255.0 * (1.0 - off / 180.0) + 0.5).astype(np.uint8)
-        return np.stack((compass, lidar))
+        return np.ascontiguousarray(r)
 
     def probabilities(
         self, ranges: ArrayLike, bearing_deg: float, goal_bearing_deg: float = 0.0
@@ -218,12 +243,51 @@ class CNNController:
         allowed: NDArray[np.bool_] | None = None,
     ) -> Decision:
         """:meth:`decide` among the ``allowed`` moves only (3 booleans; all by default)."""
+        if self._fused is not None:
+            r = (
+                self._checked(ranges, bearing_deg, goal_bearing_deg)
+                if not (
+                    type(ranges) is np.ndarray
+                    and ranges.dtype == np.float64
+                    and ranges.shape == (self.lidar.beams,)
+                    and ranges.flags.c_contiguous
+                )
+                else ranges
+            )
+            k = self._fused.decide_one(r, bearing_deg, goal_bearing_deg, allowed)
+            if k < 0:  # a scan the compiled checks refuse: raise the readable error
+                self._checked(ranges, bearing_deg, goal_bearing_deg)
+            return _DECISIONS[k]
         p = self.probabilities(ranges, bearing_deg, goal_bearing_deg)
         factors = None
         if self.output_bias:
             off = float(heading_offset_deg(bearing_deg, goal_bearing_deg))
             factors = self.bias_table.factors(off, self.output_bias)
         return _DECISIONS[int(self._pick(p[None], factors, allowed)[0])]
+
+    def decide_many(
+        self,
+        ranges: NDArray[np.float64],
+        bearings_deg: NDArray[np.float64],
+        goal_bearings_deg: NDArray[np.float64],
+    ) -> NDArray[np.int8]:
+        """Decisions (1..3) for scans (n, beams) of n robots at once: each exactly what
+        :meth:`decide` gives for its scan (one compiled call on the numpy backend)."""
+        n = len(ranges)
+        if self._fused is None:
+            return np.array(
+                [self.decide(ranges[i], bearings_deg[i], goal_bearings_deg[i]) for i in range(n)],
+                dtype=np.int8,
+            ).reshape(n)
+        r = np.asarray(ranges, dtype=np.float64)
+        if r.shape != (n, self.lidar.beams):
+            raise ValueError(f"ranges: expected shape (n, {self.lidar.beams}), got {r.shape}")
+        k = self._fused.decide_many(r, bearings_deg, goal_bearings_deg)
+        refused = np.flatnonzero(k < 0)
+        if len(refused):
+            i = int(refused[0])
+            self._checked(ranges[i], bearings_deg[i], goal_bearings_deg[i])
+        return (k + 1).astype(np.int8)
 
     def _pick(self, outputs, factors=None, allowed=None) -> NDArray[np.int64]:
         if self.spec.heads == "multilabel":

@@ -17,6 +17,7 @@ import math
 from typing import Literal
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from selfnav.frames import wrap_deg
@@ -124,3 +125,56 @@ def augment(
     noise = rng.integers(0, max_add + 1, size=lidar_pixels.shape, dtype=np.uint8)
     out[..., -1, :] = np.where(lidar_pixels < AUGMENT_BELOW, lidar_pixels + noise, lidar_pixels)
     return out
+
+
+#: :func:`scan_pixels` codes for a scan the checks of :mod:`selfnav.readings` refuse.
+PIXELS_OK, NEGATIVE_RANGE, TOO_MANY_NAN, BAD_BEARING = 0, 1, 2, 3
+
+
+@njit(cache=True, nogil=True)
+def scan_pixels(
+    ranges, bearing, goal, column_deg, max_range, min_downsampling, rows, max_invalid, out
+):  # pragma: no cover - compiled
+    """One scan's image as float pixel values into ``out[1:]`` (row-major), in one call.
+
+    The pixel rules of :func:`scan_to_image` (the same operations, so the same pixels)
+    and the checks of :func:`selfnav.readings.check_scan` / ``check_bearings``, for the
+    robot's per-decision path. Returns :data:`PIXELS_OK` or the code of the first
+    failed check (the caller raises the readable error). ``column_deg`` is the beam
+    angle of each column, degrees; ``out[0]`` is left alone.
+    """
+    if not (math.isfinite(bearing) and math.isfinite(goal)):
+        return BAD_BEARING
+    beams = ranges.shape[0]
+    nan = 0
+    for i in range(beams):
+        r = ranges[i]
+        if r != r:
+            nan += 1
+        elif r < 0.0 and r > -math.inf:
+            return NEGATIVE_RANGE
+    if nan > max_invalid * beams:
+        return TOO_MANY_NAN
+    width = column_deg.shape[0]
+    lidar = 1 + (rows - 1) * width
+    for c in range(width):
+        start = c * DOWNSAMPLE_FACTOR
+        d = ranges[start]
+        if min_downsampling:
+            d = math.inf
+            valid = False
+            for i in range(start, min(start + DOWNSAMPLE_FACTOR, beams)):
+                r = ranges[i]
+                if r == r:
+                    valid = True
+                    d = min(d, r)
+            if not valid:
+                d = math.nan
+        # usable_ranges: NaN and +inf read as free (max range), -inf as 0.
+        u = max_range if (d != d or d > max_range) else max(d, 0.0)
+        out[lidar + c] = math.floor(255.0 * u / max_range + 0.5)
+        if rows == 2:
+            a = (bearing - column_deg[c]) - goal
+            off = abs(180.0 - (180.0 - a) % 360.0)
+            out[1 + c] = math.floor(255.0 * (1.0 - off / 180.0) + 0.5)
+    return PIXELS_OK

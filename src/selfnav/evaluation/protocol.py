@@ -27,9 +27,11 @@ from typing import Any
 import numpy as np
 
 from selfnav import atomic
+from selfnav.controllers.base import Controller
 from selfnav.controllers.registry import NEEDS_SIM, SEEDED, load_controller
+from selfnav.evaluation.lockstep import BatchController, drive_together
 from selfnav.evaluation.metrics import HEADLINE, STANDARD, RunMetrics, run_metrics, summarise
-from selfnav.evaluation.rollout import START_MODES, Trajectory, drive
+from selfnav.evaluation.rollout import START_MODES, Trajectory
 from selfnav.pools import process_pool
 from selfnav.sim.arena_variants import generate_layout, turn_to_goal
 from selfnav.sim.shortest import ShortestPaths
@@ -79,33 +81,77 @@ def run_one(
 ) -> RunResult:
     """One run of the protocol; builds its own simulator (with ``realism``, a profile
     name of :class:`selfnav.sim.realism.Realism`) and controller."""
-    sim = Simulator(world, seed=seed, goal_bearing_deg=goal_bearing_deg, realism=realism)
+    (result,) = run_together(
+        controller, options, [world], [(0, seed)], decisions, goal_bearing_deg, progress,
+        start, realism,
+    )  # fmt: skip
+    return result
+
+
+def run_together(
+    controller: str,
+    options: dict[str, Any],
+    worlds: list[World],
+    runs: list[tuple[int, int]],
+    decisions: int = PAPER_DECISIONS,
+    goal_bearing_deg: float = 0.0,
+    progress: bool = False,
+    start: str = "random",
+    realism: str = "none",
+) -> list[RunResult]:
+    """Runs ``(world index, seed)`` of the protocol in lockstep
+    (:func:`selfnav.evaluation.lockstep.drive_together`): each exactly what it gives
+    alone, its own simulator seeded by its seed; a controller that decides in batches
+    serves every run, any other is built once per run."""
+    sims = [
+        Simulator(worlds[w], seed=s, goal_bearing_deg=goal_bearing_deg, realism=realism)
+        for w, s in runs
+    ]
+    key = controller.strip().lower()
+    controllers: BatchController | list[Controller]
+    if key in NEEDS_SIM or key in SEEDED:
+        controllers = [
+            _controller(controller, options, sim, s) for sim, (_, s) in zip(sims, runs, strict=True)
+        ]
+    else:
+        shared = load_controller(controller, **options)
+        controllers = (
+            shared
+            if isinstance(shared, BatchController)
+            else [shared, *(load_controller(controller, **options) for _ in sims[1:])]
+        )
+    started = time.perf_counter()
+    name = Path(controller).name
+    desc = f"{name} seed {runs[0][1]}" if len(runs) == 1 else f"{name} x {len(runs)} runs"
+    trajectories = drive_together(
+        sims, controllers, decisions, start, key in NEEDS_SIM, progress, desc
+    )
+    seconds = (time.perf_counter() - started) / len(runs)  # the lockstep's time, shared
+    results = []
+    for (w, seed), sim, traj in zip(runs, sims, trajectories, strict=True):
+        planner = shortest_paths(worlds[w], sim.robot.bumper_extent_m, goal_bearing_deg)
+        metrics = run_metrics(traj, goal_bearing_deg, planner.length)
+        results.append(RunResult(worlds[w].world_id, seed, metrics, traj, seconds))
+    return results
+
+
+def _controller(controller: str, options: dict[str, Any], sim: Simulator, seed: int) -> Controller:
+    """One run's own controller: with its simulator (the expert) or seed (random)."""
     opts = dict(options)
     key = controller.strip().lower()
     if key in NEEDS_SIM:
         opts["sim"] = sim
     if key in SEEDED:
         opts.setdefault("seed", seed)
-    ctrl = load_controller(controller, **opts)
-    started = time.perf_counter()
-    traj = drive(
-        sim,
-        ctrl,
-        decisions,
-        progress=progress,
-        desc=f"{Path(controller).name} seed {seed}",
-        start=start,
+    return load_controller(controller, **opts)
+
+
+def _run_job(args: tuple) -> list[RunResult]:
+    controller, options, world_dicts, runs, decisions, goal, start, realism = args
+    worlds = [World.from_dict(w) for w in world_dicts]
+    return run_together(
+        controller, options, worlds, runs, decisions, goal, start=start, realism=realism
     )
-    seconds = time.perf_counter() - started
-    planner = shortest_paths(world, sim.robot.bumper_extent_m, goal_bearing_deg)
-    metrics = run_metrics(traj, goal_bearing_deg, planner.length)
-    return RunResult(world.world_id, seed, metrics, traj, seconds)
-
-
-def _run_job(args: tuple) -> RunResult:
-    controller, options, world_dict, seed, decisions, goal, start, realism = args
-    world = World.from_dict(world_dict)
-    return run_one(controller, options, world, seed, decisions, goal, start=start, realism=realism)
 
 
 @dataclass
@@ -272,21 +318,26 @@ def evaluate(
         if generated:
             world = turn_to_goal(world, goal_bearing_deg)
     worlds = [world, *others]
-    jobs = [
-        (controller, options, w.to_dict(), s, decisions, goal_bearing_deg, start, realism)
-        for w in worlds
-        for s in seed_list
-    ]
+    runs = [(w, s) for w in range(len(worlds)) for s in seed_list]
     started = time.perf_counter()
-    if workers > 1 and len(jobs) > 1:
-        with process_pool(min(workers, len(jobs)), preload=["selfnav.evaluation.protocol"]) as pool:
-            results = list(pool.map(_run_job, jobs))
+    if workers > 1 and len(runs) > 1:
+        # Lockstep runs split into one contiguous share per worker: the same runs either way.
+        shares = [
+            list(share) for share in np.array_split(np.arange(len(runs)), workers) if len(share)
+        ]
+        dicts = [w.to_dict() for w in worlds]
+        jobs = [
+            (controller, options, dicts, [runs[j] for j in share], decisions, goal_bearing_deg,
+             start, realism)
+            for share in shares
+        ]  # fmt: skip
+        with process_pool(len(jobs), preload=["selfnav.evaluation.protocol"]) as pool:
+            results = [r for part in pool.map(_run_job, jobs) for r in part]
     else:
-        results = []
-        for job in jobs:
-            c, o, _, s, d, g, st, r = job
-            w = worlds[len(results) // len(seed_list)]
-            results.append(run_one(c, o, w, s, d, g, progress=progress, start=st, realism=r))
+        results = run_together(
+            controller, options, worlds, runs, decisions, goal_bearing_deg, progress, start,
+            realism,
+        )  # fmt: skip
     k = len(seed_list)
     return Evaluation(
         controller=controller,

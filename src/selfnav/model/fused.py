@@ -1,48 +1,103 @@
-"""One image through the CNN in a single compiled call: the robot's per-decision path.
+"""The robot's per-decision path in single compiled calls: scan -> image -> CNN -> move.
 
 A batch-1 numpy forward pass spends most of its time creating small arrays and
-dispatching a dozen tiny operations. This kernel runs the same arithmetic as
-:class:`selfnav.model.numpy_net.NumpyCNN` - the same folded weights, in the same
-order of layers, in float32 - as plain loops over preallocated buffers, so a decision
-costs a few microseconds. Batches still go through numpy, where matrix products win.
+dispatching a dozen tiny operations; building the image and applying the decision
+rule in numpy costs as much again. These kernels run the same arithmetic as
+:class:`selfnav.model.numpy_net.NumpyCNN` - the same folded weights, in the same order
+of layers - as plain loops over preallocated buffers, with float64 sums (rounding-level
+differences from numpy's float32 products; the logits are rounded to float32 as
+numpy's are). :class:`FusedForward` is one image's logits; :class:`FusedDecider` is a
+whole decision (the pixel rules of :func:`selfnav.data.images.scan_pixels`, the
+network, its head and the decision rule) for one scan or for a batch of scans from
+different runs, with the same arithmetic per scan, so a batch decides exactly as one
+call per scan does. Batches of images still go through numpy, where matrix products win.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+from selfnav.data.images import PIXELS_OK, scan_pixels
+from selfnav.frames import SECTOR_HALF_WIDTH_DEG
+from selfnav.model.spec import DecisionRule
+
+#: Bias-table rows in the order the kernel reads them (see ``OutputBiasTable``).
+SECTOR_ROWS = ("N", "E", "W", "S+", "S-")
+#: ``head`` code of a multi-label model (0: the paper's softmax).
+_MULTILABEL = 1
+
 
 @njit(cache=True, nogil=True)
-def fused_logits(
-    image,
-    take1,
-    k1,
-    b1,
-    k2,
-    b2,
-    k3,
-    b3,
-    fc,
-    fcb,
-    rows,
-    width,
-    flat,
-    a1,
-    m1,
-    a2,
-    m2,
-    a3,
-    out,
-):  # pragma: no cover - compiled
-    """Logits of one uint8 image ``(rows, width)`` into ``out``; the other arrays are
-    the network's folded weights (see ``NumpyCNN``) and scratch buffers it owns."""
+def _views(w, s, ints):  # pragma: no cover - compiled
+    """Views of the packed weights and buffers, made once a call (a view made inside a
+    loop costs reference counting at every iteration).
+
+    ``ints`` = [rows, width, taps, c1, c2, c3, w1, w2, outputs, take1...]; ``w`` holds
+    k1 (taps, c1), b1 (rows*width, c1), k2 (3*c1, c2), b2, k3 (3*c2, c3), b3,
+    fc (w2*c3, outputs) and its bias, row-major; ``s`` the pixels (``flat``: slot 0
+    the padding, then the image row-major), the channels-last feature maps a1, m1, a2,
+    m2, a3, the logits and 12 values of work space.
+    """
+    rows, width, taps, c1, c2, c3, w1, w2, outs = (
+        ints[0], ints[1], ints[2], ints[3], ints[4], ints[5], ints[6], ints[7], ints[8]
+    )  # fmt: skip
+    n1 = rows * width
+    e0 = taps * c1
+    e1 = e0 + n1 * c1
+    e2 = e1 + 3 * c1 * c2
+    e3 = e2 + c2
+    e4 = e3 + 3 * c2 * c3
+    e5 = e4 + c3
+    e6 = e5 + w2 * c3 * outs
+    weights = (
+        w[:e0].reshape((taps, c1)),
+        w[e0:e1].reshape((n1, c1)),
+        w[e1:e2].reshape((3 * c1, c2)),
+        w[e2:e3],
+        w[e3:e4].reshape((3 * c2, c3)),
+        w[e4:e5],
+        w[e5:e6].reshape((w2 * c3, outs)),
+        w[e6 : e6 + outs],
+    )
+    f0 = 1 + n1
+    f1 = f0 + n1 * c1
+    f2 = f1 + w1 * c1
+    f3 = f2 + w1 * c2
+    f4 = f3 + w2 * c2
+    f5 = f4 + w2 * c3
+    maps = (
+        s[:f0],
+        s[f0:f1].reshape((n1, c1)),
+        s[f1:f2].reshape((w1, c1)),
+        s[f2:f3].reshape((w1, c2)),
+        s[f3:f4].reshape((w2, c2)),
+        s[f4:f5].reshape((w2, c3)),
+        s[f5 : f5 + outs],
+        s[f5 + outs : f5 + outs + 12],
+    )
+    return weights, maps, ints[9 : 9 + n1 * taps]
+
+
+def scratch_size(rows: int, width: int, c1: int, c2: int, c3: int, outputs: int) -> int:
+    """Values in the buffer :func:`_views` lays out for a network of this shape."""
+    w1 = width // 2
+    w2 = w1 // 2
+    return 1 + rows * width * (1 + c1) + w1 * (c1 + c2) + w2 * (c2 + c3) + outputs + 12
+
+
+@njit(cache=True, nogil=True)
+def _logits(w, s, ints):  # pragma: no cover - compiled
+    """The network's logits (into its slot of ``s``) for the pixels in ``s``'s ``flat``."""
+    weights, maps, take1 = _views(w, s, ints)
+    k1, b1, k2, b2, k3, b3, fc, fcb = weights
+    flat, a1, m1, a2, m2, a3, out = maps[0], maps[1], maps[2], maps[3], maps[4], maps[5], maps[6]
+    rows, width = ints[0], ints[1]
     # Layer 1: im2col by the precomputed patch table (slot 0 of ``flat`` is the padding).
     flat[0] = 0.0
-    for r in range(rows):
-        for c in range(width):
-            flat[1 + r * width + c] = image[r, c]
     taps, c1 = k1.shape
     for p in range(rows * width):
         for o in range(c1):
@@ -53,25 +108,21 @@ def fused_logits(
                 for o in range(c1):
                     a1[p, o] += v * k1[t, o]
     # Max pool over the rows (2x2 on a 2-row map, 1x2 on one row), then ReLU.
-    w1 = m1.shape[0]
-    for j in range(w1):
+    for j in range(m1.shape[0]):
         for o in range(c1):
-            best = a1[2 * j, o]
-            best = max(best, a1[2 * j + 1, o])
+            best = max(a1[2 * j, o], a1[2 * j + 1, o])
             if rows == 2:
                 best = max(best, a1[width + 2 * j, o])
                 best = max(best, a1[width + 2 * j + 1, o])
             m1[j, o] = max(best, 0.0)
     _conv1x3(m1, k2, b2, a2)
-    w2 = m2.shape[0]
-    c2 = a2.shape[1]
-    for j in range(w2):
-        for o in range(c2):
+    for j in range(m2.shape[0]):
+        for o in range(m2.shape[1]):
             m2[j, o] = max(max(a2[2 * j, o], a2[2 * j + 1, o]), 0.0)
     _conv1x3(m2, k3, b3, a3)
-    c3 = a3.shape[1]
     for k in range(out.shape[0]):
         out[k] = fcb[k]
+    c3 = a3.shape[1]
     for j in range(a3.shape[0]):
         for o in range(c3):
             v = max(a3[j, o], 0.0)
@@ -79,6 +130,8 @@ def fused_logits(
                 base = j * c3 + o
                 for k in range(out.shape[0]):
                     out[k] += v * fc[base, k]
+    for k in range(out.shape[0]):  # float32 logits, as numpy's
+        out[k] = np.float32(out[k])
 
 
 @njit(cache=True, nogil=True)
@@ -101,6 +154,122 @@ def _conv1x3(a, kernel, bias, out):  # pragma: no cover - compiled
                         out[j, o] += v * kernel[row, o]
 
 
+@njit(cache=True, nogil=True)
+def fused_logits(image, ints, w, s, out):  # pragma: no cover - compiled
+    """Logits of one uint8 image ``(rows, width)`` into ``out``."""
+    rows, width = image.shape
+    for r in range(rows):
+        for c in range(width):
+            s[1 + r * width + c] = image[r, c]
+    _logits(w, s, ints)
+    logits = _views(w, s, ints)[1][6]
+    for k in range(out.shape[0]):
+        out[k] = logits[k]
+
+
+@njit(cache=True, nogil=True)
+def _argmax(v):  # pragma: no cover - compiled
+    """``np.argmax`` of a short vector: the first maximum, the first NaN if any."""
+    best = 0
+    for i in range(v.shape[0]):
+        if v[i] != v[i]:
+            return i
+        if v[i] > v[best]:
+            best = i
+    return best
+
+
+@njit(cache=True, nogil=True)
+def _factors(bearing, goal, table, x, out):  # pragma: no cover - compiled
+    """``OutputBiasTable.factors`` for the heading offset of ``bearing`` from ``goal``."""
+    off = 180.0 - (180.0 - (bearing - goal)) % 360.0
+    if abs(off) <= SECTOR_HALF_WIDTH_DEG:
+        key = 0
+    elif abs(off) >= 180.0 - SECTOR_HALF_WIDTH_DEG:
+        key = 3 if off > 0 else 4
+    else:
+        key = 1 if off > 0 else 2
+    for m in range(3):
+        out[m] = table[key, m, 0] + table[key, m, 1] * x
+
+
+@njit(cache=True, nogil=True)
+def _choose(logits, head, factors, biased, allowed, rule, work):  # pragma: no cover - compiled
+    """The move index (0..2) the controller picks from its network's logits.
+
+    Softmax head: argmax of ``softmax * factors``; multi-label head:
+    :meth:`selfnav.model.spec.DecisionRule.choose` (``rule`` = its three thresholds) on
+    ``[sigmoid(logits[:3]), logits[3:]]``. ``allowed`` rules moves out.
+    """
+    p = work[:3]
+    if head == _MULTILABEL:
+        for m in range(3):
+            p[m] = 1.0 / (1.0 + math.exp(-logits[m]))
+    else:
+        top = max(logits[0], max(logits[1], logits[2]))
+        total = 0.0
+        for m in range(3):
+            p[m] = math.exp(logits[m] - top)
+            total += p[m]
+        for m in range(3):
+            p[m] = p[m] / total
+    for m in range(3):
+        if biased:
+            p[m] = p[m] * factors[m]
+        if not allowed[m]:
+            p[m] = -math.inf
+    if head != _MULTILABEL:
+        return _argmax(p)
+    threshold, progress_margin, safety_margin = rule[0], rule[1], rule[2]
+    score = work[3:6]
+    any_candidate = False
+    for m in range(3):
+        candidate = p[m] >= threshold
+        any_candidate = any_candidate or candidate
+        score[m] = logits[3 + m] if candidate else -math.inf
+    if not any_candidate:
+        return _argmax(p)
+    best = _argmax(score)
+    safer = work[6:9]
+    for m in range(3):
+        near = p[m] >= threshold and score[m] >= score[best] - progress_margin
+        safer[m] = p[m] if near else -math.inf
+    alt = _argmax(safer)
+    return alt if safer[alt] > p[best] + safety_margin else best
+
+
+@njit(cache=True, nogil=True)
+def fused_decide(ranges, angles, allowed, scene, ints, w, s, choices):  # pragma: no cover
+    """Decisions for scans ``ranges`` (n, beams) read at ``angles`` (n, 2) [bearing,
+    goal bearing]: ``choices[i]`` = move index 0..2, or ``-code`` for a scan
+    :func:`scan_pixels` refuses (then the rest are not decided).
+
+    ``scene`` = [max_range_m, min downsampling (0/1), max_invalid_fraction, head (0
+    softmax, 1 multi-label), output bias x, 3 rule thresholds, 30 bias-table entries,
+    then each image column's beam angle]; ``allowed`` (n, 3) rules moves out.
+    """
+    rows = ints[0]
+    table = scene[8:38].reshape((5, 3, 2))
+    columns = scene[38:]
+    x = scene[4]
+    head = int(scene[3])
+    maps = _views(w, s, ints)[1]
+    flat, logits, work = maps[0], maps[6], maps[7]
+    factors = work[9:12]
+    for i in range(ranges.shape[0]):
+        bearing, goal = angles[i, 0], angles[i, 1]
+        code = scan_pixels(
+            ranges[i], bearing, goal, columns, scene[0], scene[1] > 0, rows, scene[2], flat
+        )
+        if code != PIXELS_OK:
+            choices[i] = -code
+            return
+        _logits(w, s, ints)
+        if x != 0.0:
+            _factors(bearing, goal, table, x, factors)
+        choices[i] = _choose(logits, head, factors, x != 0.0, allowed[i], scene[5:8], work)
+
+
 class FusedForward:
     """The compiled batch-1 forward pass of one :class:`NumpyCNN`, with its buffers."""
 
@@ -112,31 +281,101 @@ class FusedForward:
         weights: tuple[NDArray[np.float32], ...],
         take1: NDArray[np.int64],
     ) -> None:
-        k1, b1, k2, b2, k3, b3, fc, fcb = (np.ascontiguousarray(w) for w in weights)
-        self._weights = (take1.astype(np.int64), k1, b1, k2, b2, k3, b3, fc, fcb)
-        self._rows, self._width = rows, width
+        k1, k2, k3, fcb = weights[0], weights[2], weights[4], weights[7]
         w1, w2 = pooled
-        # float64 sums: at most rounding-level differences from numpy's float32 products.
-        f64 = np.float64
-        self._buffers = (
-            np.zeros(1 + rows * width, f64),
-            np.zeros((rows * width, k1.shape[1]), f64),
-            np.zeros((w1, k1.shape[1]), f64),
-            np.zeros((w1, k2.shape[1]), f64),
-            np.zeros((w2, k2.shape[1]), f64),
-            np.zeros((w2, k3.shape[1]), f64),
-        )
-        self._outputs = fcb.shape[0]
+        c1, c2, c3 = k1.shape[1], k2.shape[1], k3.shape[1]
+        # float32 weights held as float64 (exact), so the products vectorise unconverted.
+        self.weights = np.concatenate(
+            [np.asarray(a, np.float32).reshape(-1) for a in weights]
+        ).astype(np.float64)
+        dims = [rows, width, k1.shape[0], c1, c2, c3, w1, w2, fcb.shape[0]]
+        self.ints = np.concatenate([dims, np.asarray(take1).reshape(-1)]).astype(np.int64)
+        self.outputs = int(fcb.shape[0])
+        self._size = scratch_size(rows, width, c1, c2, c3, self.outputs)
+        self._scratch = self.buffer()
 
     def __call__(self, image: NDArray[np.uint8]) -> NDArray[np.float32]:
         """Logits of one image (a fresh array: callers may keep it)."""
-        out = np.empty(self._outputs, np.float64)
-        fused_logits(
-            np.ascontiguousarray(image, dtype=np.uint8),
-            *self._weights,
-            self._rows,
-            self._width,
-            *self._buffers,
-            out,
+        out = np.empty(self.outputs, np.float32)
+        if image.dtype != np.uint8 or not image.flags.c_contiguous:
+            image = np.ascontiguousarray(image, dtype=np.uint8)
+        fused_logits(image, self.ints, self.weights, self._scratch, out)
+        return out
+
+    def buffer(self) -> NDArray[np.float64]:
+        """A fresh scratch buffer (pixels, feature maps, logits) for another caller."""
+        return np.zeros(self._size)
+
+
+class FusedDecider:
+    """Scan to move in one compiled call: what ``CNNController.decide`` runs on numpy.
+
+    Args:
+        forward: the network's :class:`FusedForward`.
+        head: ``softmax`` or ``multilabel``.
+        column_deg: beam angle of each image column, degrees.
+        max_range_m, downsampling, max_invalid_fraction: the image and the checks.
+        output_bias: the paper's ``x`` (0: none); ``table``: its (5, 3, 2) factor table
+            in :data:`SECTOR_ROWS` order.
+        rule: a multi-label model's decision rule.
+    """
+
+    def __init__(
+        self,
+        forward: FusedForward,
+        head: str,
+        column_deg: NDArray[np.float64],
+        max_range_m: float,
+        downsampling: str,
+        max_invalid_fraction: float,
+        output_bias: float,
+        table: NDArray[np.float64],
+        rule: DecisionRule,
+    ) -> None:
+        self._net = forward
+        head_code = float(_MULTILABEL if head == "multilabel" else 0)
+        thresholds = [rule.safe_threshold, rule.progress_margin_m, rule.safety_margin]
+        images = [max_range_m, downsampling == "min", max_invalid_fraction]
+        self._scene = np.concatenate(
+            [images, [head_code, output_bias], thresholds, np.reshape(table, 30), column_deg]
+        ).astype(np.float64)
+        self._scratch = forward.buffer()
+        self._every = np.ones((1, 3), dtype=np.bool_)
+        self._one = np.empty(1, dtype=np.int64)
+        self._angles = np.empty((1, 2))
+
+    def decide_one(
+        self,
+        ranges: NDArray[np.float64],
+        bearing_deg: float,
+        goal_bearing_deg: float,
+        allowed: NDArray[np.bool_] | None = None,
+    ) -> int:
+        """Move index 0..2 for one float64 scan (beams,), or ``-code`` if refused."""
+        angles = self._angles
+        angles[0, 0] = bearing_deg
+        angles[0, 1] = goal_bearing_deg
+        mask = self._every if allowed is None else np.asarray(allowed, np.bool_).reshape(1, 3)
+        self._run(ranges.reshape(1, -1), angles, mask, self._one)
+        return int(self._one[0])
+
+    def decide_many(
+        self,
+        ranges: NDArray[np.float64],
+        bearings_deg: NDArray[np.float64],
+        goal_bearings_deg: NDArray[np.float64],
+    ) -> NDArray[np.int64]:
+        """Move indices (n,) for scans (n, beams); a refused scan's entry is ``-code``
+        and the entries after it are not decided (``-99``)."""
+        n = len(ranges)
+        choices = np.full(n, -99, dtype=np.int64)
+        angles = np.stack([bearings_deg, goal_bearings_deg], axis=1).astype(np.float64)
+        mask = np.ones((n, 3), dtype=np.bool_)
+        self._run(np.ascontiguousarray(ranges, dtype=np.float64), angles, mask, choices)
+        return choices
+
+    def _run(self, ranges, angles, allowed, choices) -> None:
+        net = self._net
+        fused_decide(
+            ranges, angles, allowed, self._scene, net.ints, net.weights, self._scratch, choices
         )
-        return out.astype(np.float32)

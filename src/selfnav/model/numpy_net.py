@@ -66,7 +66,8 @@ class NumpyCNN:
         fc = tensors["fc.weight"].astype(np.float32).reshape(-1, c3, self._w1_ // 2)
         self._fc = fc.transpose(2, 1, 0).reshape(-1, fc.shape[0]).copy()
         self._fcb = tensors["fc.bias"].astype(np.float32)
-        self._one = FusedForward(
+        #: The compiled batch-1 forward pass (also what ``FusedDecider`` runs).
+        self.fused = FusedForward(
             rows,
             width,
             (self._w1_, self._w1_ // 2),
@@ -79,7 +80,7 @@ class NumpyCNN:
         x = np.asarray(images)
         rows, width = self.spec.rows, self.spec.width
         if x.shape == (rows, width):
-            return self._one(x)
+            return self.fused(x)  # one image: the compiled call
         single = x.ndim == 2
         if single:
             x = x[None]

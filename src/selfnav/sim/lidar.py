@@ -390,12 +390,17 @@ class Lidar:
         self, poses: NDArray[np.float64], rng: np.random.Generator | None = None
     ) -> NDArray[np.float64]:
         """Scans (n, beams) from poses (n, 3) ``[x, y, yaw]`` in one compiled call."""
+        return self.add_noise(self.cast_many(poses), rng)
+
+    def cast_many(self, poses: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Exact scans (n, beams), no noise: each row what :meth:`scan` casts from its pose
+        (runs driven together add each run's noise from its own generator)."""
         poses = np.ascontiguousarray(poses, dtype=np.float64)
         if poses.ndim != 2 or poses.shape[1] != 3:
             raise ValueError(f"poses must have shape (n, 3), got {poses.shape}")
         out = np.empty((poses.shape[0], self.config.beams))
         cast_scans(poses, *self._args(), out)
-        return self.add_noise(out, rng)
+        return out
 
     def add_noise(
         self, ranges: NDArray[np.float64], rng: np.random.Generator | None

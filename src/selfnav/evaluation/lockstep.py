@@ -1,0 +1,181 @@
+"""Many runs of the protocol driven together: one batched decision per step across runs.
+
+An evaluation is many independent runs (seeds x worlds) of one controller. Driven one
+after the other, each decision pays Python overhead several times over; driven in
+lockstep, every step scans all runs that share a world in one compiled call, decides
+for all runs in one call of a :class:`BatchController` (one batched forward pass of a
+CNN) and moves all runs that share a world in one compiled sweep.
+
+Each run keeps its own simulator: its random draws (resets, sensor noise) come from
+that simulator's generator in the order :func:`selfnav.evaluation.rollout.drive`
+makes them, and each kernel computes a run's numbers as it does for the run alone, so
+every run's trajectory is exactly the one ``drive`` gives it. Runs with realism, or
+whose controller plans from the simulator's pose (the expert), step their own
+simulator one by one inside the same loop.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import NDArray
+from tqdm.auto import tqdm
+
+from selfnav.controllers.base import Controller
+from selfnav.evaluation.rollout import START_MODES, Trajectory
+from selfnav.frames import yaw_to_bearing_deg
+from selfnav.sim.collision import sweep_many
+from selfnav.sim.compass import read_bearing_deg
+from selfnav.sim.compiled import Arena
+from selfnav.sim.simulator import Simulator
+
+
+@runtime_checkable
+class BatchController(Protocol):
+    """A controller that decides for many robots in one call, each as ``decide`` would:
+    one instance serves every run (it keeps no state between decisions)."""
+
+    def decide_many(
+        self,
+        ranges: NDArray[np.float64],
+        bearings_deg: NDArray[np.float64],
+        goal_bearings_deg: NDArray[np.float64],
+    ) -> NDArray[np.int8]:
+        """Decision numbers (n,) 1..3 for scans (n, beams)."""
+        ...
+
+
+@dataclass(frozen=True)
+class _Group:
+    """Runs that share a world, a lidar and a robot: scanned and moved in one call each."""
+
+    runs: NDArray[np.intp]
+    sim: Simulator
+    arena: Arena
+
+
+def _groups(sims: Sequence[Simulator], plain: NDArray[np.bool_]) -> list[_Group]:
+    found: dict[tuple, list[int]] = {}
+    for r in np.flatnonzero(plain).tolist():
+        s = sims[r]
+        robot = (s.robot.move_table().tobytes(), s.robot.bumper_array().tobytes())
+        found.setdefault((id(s.world), s.lidar.config, robot), []).append(r)
+    return [
+        _Group(np.array(runs), sims[runs[0]], Arena.build(sims[runs[0]].world, sims[runs[0]].robot))
+        for runs in found.values()
+    ]
+
+
+def drive_together(
+    sims: Sequence[Simulator],
+    controllers: BatchController | Sequence[Controller],
+    decisions: int,
+    start: str = "random",
+    track: bool = False,
+    progress: bool = False,
+    desc: str = "driving",
+) -> list[Trajectory]:
+    """:func:`~selfnav.evaluation.rollout.drive` for every simulator at once.
+
+    Args:
+        sims: one simulator per run, each at its run's first pose (all with the same beams).
+        controllers: one :class:`BatchController` for all runs, or one controller per run.
+        decisions, start: as for ``drive``.
+        track: move each simulator's own robot along with its run (for controllers that
+            read ``sim.pose``); otherwise a run without realism keeps its pose here, and
+            its simulator's robot stays where the run began.
+    """
+    if decisions <= 0:
+        raise ValueError(f"decisions must be > 0, got {decisions}")
+    if start not in START_MODES:
+        raise ValueError(f"start must be one of {', '.join(START_MODES)}, got {start!r}")
+    runs = len(sims)
+    batch = controllers if isinstance(controllers, BatchController) else None
+    each: Sequence[Controller] = () if batch is not None else controllers  # type: ignore[assignment]
+    if batch is None and len(each) != runs:
+        raise ValueError(f"need one controller per run: {runs} runs, {len(each)} controllers")
+    beams = {s.lidar.config.beams for s in sims}
+    if len(beams) != 1:
+        raise ValueError(f"runs driven together need the same lidar beams, got {sorted(beams)}")
+    plain = np.array([not (track or s.realism.active) for s in sims], dtype=bool)
+    groups = _groups(sims, plain)
+    stepped = np.flatnonzero(~plain).tolist()  # runs whose own simulator steps them
+    noisy = [r for r in np.flatnonzero(plain).tolist() if _noisy(sims[r])]
+    compass = [r for r in np.flatnonzero(plain).tolist() if sims[r].compass.noise_std_deg > 0]
+    initial = [s.pose for s in sims]
+    goal_bearings = np.array([s.goal_bearing_deg for s in sims])
+    goals = [s.goal_bearing_deg for s in sims]  # floats, as drive passes them
+    arenas = [Arena.build(s.world, s.robot, s.goal_bearing_deg, s.goal_margin_m) for s in sims]
+    goal_axis = np.array([a.goal for a in arenas])  # [east, north, limit] per run
+
+    # Run-major records: each run's arrays are contiguous views, filled a step at a time.
+    n = decisions
+    starts, ends = np.empty((runs, n, 3)), np.empty((runs, n, 3))
+    chosen = np.empty((runs, n), dtype=np.int8)
+    bearings, lengths = np.empty((runs, n)), np.empty((runs, n))
+    collided, reached = np.zeros((runs, n), dtype=bool), np.zeros((runs, n), dtype=bool)
+    scans = np.empty((runs, n, next(iter(beams))), dtype=np.float32)
+    poses = np.array([p.as_array() for p in initial])
+    ranges = np.empty((runs, scans.shape[2]))
+    for i in tqdm(range(n), desc=desc, unit="step", disable=not progress, mininterval=0.5):
+        starts[:, i] = poses
+        b = yaw_to_bearing_deg(poses[:, 2])
+        for r in compass:
+            b[r] = read_bearing_deg(float(poses[r, 2]), sims[r].compass, sims[r].rng)
+        for r in stepped:
+            b[r] = sims[r].bearing_deg
+        bearings[:, i] = b
+        for g in groups:
+            ranges[g.runs] = g.sim.lidar.cast_many(poses[g.runs])
+        for r in noisy:
+            sims[r].lidar.add_noise(ranges[r], sims[r].rng)
+        for r in stepped:
+            ranges[r] = sims[r].scan()
+        scans[:, i] = ranges
+        if batch is not None:
+            d = batch.decide_many(ranges, b, goal_bearings)
+        else:
+            d = np.array([each[r].decide(ranges[r], b[r], goals[r]) for r in range(runs)], np.int8)
+        chosen[:, i] = d
+        e, hit, travelled = np.empty((runs, 3)), np.empty(runs, bool), np.empty(runs)
+        for g in groups:
+            a = g.arena
+            moves = a.moves[d[g.runs].astype(np.intp)]
+            e[g.runs], hit[g.runs], travelled[g.runs] = sweep_many(
+                poses[g.runs], moves, a.bumper, a.polygons, a.centres, a.radii
+            )
+        for r in stepped:
+            result = sims[r].step(int(d[r]))
+            e[r], hit[r], travelled[r] = (
+                result.pose.as_array(),
+                result.collided,
+                result.path_length_m,
+            )
+        goal = goal_axis[:, 0] * e[:, 0] + goal_axis[:, 1] * e[:, 1] >= goal_axis[:, 2]
+        ends[:, i], collided[:, i], reached[:, i], lengths[:, i] = e, hit, goal, travelled
+        poses = e
+        for r in np.flatnonzero(hit | goal).tolist():
+            poses[r] = sims[r].reset(initial[r] if start == "initial" else None).as_array()
+    return [
+        Trajectory(
+            starts[r],
+            ends[r],
+            chosen[r],
+            bearings[r],
+            collided[r],
+            reached[r],
+            lengths[r],
+            scans[r],
+            s.goal_bearing_deg,
+            s.robot.decision_period_s,
+        )
+        for r, s in enumerate(sims)
+    ]
+
+
+def _noisy(sim: Simulator) -> bool:
+    c = sim.lidar.config
+    return bool(c.noise or c.dropout_prob > 0)

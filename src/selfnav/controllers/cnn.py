@@ -279,13 +279,12 @@ class CNNController:
                 [self.decide(ranges[i], bearings_deg[i], goal_bearings_deg[i]) for i in range(n)],
                 dtype=np.int8,
             ).reshape(n)
-        r = np.asarray(ranges, dtype=np.float64)
+        r = np.ascontiguousarray(ranges, dtype=np.float64)
         if r.shape != (n, self.lidar.beams):
             raise ValueError(f"ranges: expected shape (n, {self.lidar.beams}), got {r.shape}")
         k = self._fused.decide_many(r, bearings_deg, goal_bearings_deg)
-        refused = np.flatnonzero(k < 0)
-        if len(refused):
-            i = int(refused[0])
+        if k.min() < 0:  # a scan the compiled checks refuse: raise the readable error
+            i = int(np.argmax(k < 0))
             self._checked(ranges[i], bearings_deg[i], goal_bearings_deg[i])
         return (k + 1).astype(np.int8)
 

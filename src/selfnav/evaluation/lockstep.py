@@ -52,7 +52,7 @@ class BatchController(Protocol):
 class _Group:
     """Runs that share a world, a lidar and a robot: scanned and moved in one call each."""
 
-    runs: NDArray[np.intp]
+    runs: slice | NDArray[np.intp]  # a slice when the runs are consecutive (no copies)
     sim: Simulator
     arena: Arena
 
@@ -63,10 +63,13 @@ def _groups(sims: Sequence[Simulator], plain: NDArray[np.bool_]) -> list[_Group]
         s = sims[r]
         robot = (s.robot.move_table().tobytes(), s.robot.bumper_array().tobytes())
         found.setdefault((id(s.world), s.lidar.config, robot), []).append(r)
-    return [
-        _Group(np.array(runs), sims[runs[0]], Arena.build(sims[runs[0]].world, sims[runs[0]].robot))
-        for runs in found.values()
-    ]
+    groups = []
+    for runs in found.values():
+        consecutive = runs == list(range(runs[0], runs[-1] + 1))
+        where = slice(runs[0], runs[-1] + 1) if consecutive else np.array(runs)
+        first = sims[runs[0]]
+        groups.append(_Group(where, first, Arena.build(first.world, first.robot)))
+    return groups
 
 
 def drive_together(
@@ -129,7 +132,10 @@ def drive_together(
             b[r] = sims[r].bearing_deg
         bearings[:, i] = b
         for g in groups:
-            ranges[g.runs] = g.sim.lidar.cast_many(poses[g.runs])
+            if isinstance(g.runs, slice):
+                g.sim.lidar.cast_many(poses[g.runs], ranges[g.runs])
+            else:
+                ranges[g.runs] = g.sim.lidar.cast_many(poses[g.runs])
         for r in noisy:
             sims[r].lidar.add_noise(ranges[r], sims[r].rng)
         for r in stepped:
@@ -143,7 +149,7 @@ def drive_together(
         e, hit, travelled = np.empty((runs, 3)), np.empty(runs, bool), np.empty(runs)
         for g in groups:
             a = g.arena
-            moves = a.moves[d[g.runs].astype(np.intp)]
+            moves = a.moves[d[g.runs]]
             e[g.runs], hit[g.runs], travelled[g.runs] = sweep_many(
                 poses[g.runs], moves, a.bumper, a.polygons, a.centres, a.radii
             )

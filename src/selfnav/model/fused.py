@@ -239,10 +239,10 @@ def _choose(logits, head, factors, biased, allowed, rule, work):  # pragma: no c
 
 
 @njit(cache=True, nogil=True)
-def fused_decide(ranges, angles, allowed, scene, ints, w, s, choices):  # pragma: no cover
-    """Decisions for scans ``ranges`` (n, beams) read at ``angles`` (n, 2) [bearing,
-    goal bearing]: ``choices[i]`` = move index 0..2, or ``-code`` for a scan
-    :func:`scan_pixels` refuses (then the rest are not decided).
+def fused_decide(ranges, bearings, goals, allowed, scene, ints, w, s, choices):  # pragma: no cover
+    """Decisions for scans ``ranges`` (n, beams) read at compass ``bearings`` (n,) with
+    goal bearings ``goals`` (n,): ``choices[i]`` = move index 0..2, or ``-code`` for a
+    scan :func:`scan_pixels` refuses (then the rest are not decided).
 
     ``scene`` = [max_range_m, min downsampling (0/1), max_invalid_fraction, head (0
     softmax, 1 multi-label), output bias x, 3 rule thresholds, 30 bias-table entries,
@@ -257,7 +257,7 @@ def fused_decide(ranges, angles, allowed, scene, ints, w, s, choices):  # pragma
     flat, logits, work = maps[0], maps[6], maps[7]
     factors = work[9:12]
     for i in range(ranges.shape[0]):
-        bearing, goal = angles[i, 0], angles[i, 1]
+        bearing, goal = bearings[i], goals[i]
         code = scan_pixels(
             ranges[i], bearing, goal, columns, scene[0], scene[1] > 0, rows, scene[2], flat
         )
@@ -340,9 +340,10 @@ class FusedDecider:
             [images, [head_code, output_bias], thresholds, np.reshape(table, 30), column_deg]
         ).astype(np.float64)
         self._scratch = forward.buffer()
-        self._every = np.ones((1, 3), dtype=np.bool_)
         self._one = np.empty(1, dtype=np.int64)
-        self._angles = np.empty((1, 2))
+        self._angles = np.empty((2, 1))
+        #: All moves allowed, for the largest batch so far (sliced for smaller ones).
+        self._every = np.ones((1, 3), dtype=np.bool_)
 
     def decide_one(
         self,
@@ -354,9 +355,9 @@ class FusedDecider:
         """Move index 0..2 for one float64 scan (beams,), or ``-code`` if refused."""
         angles = self._angles
         angles[0, 0] = bearing_deg
-        angles[0, 1] = goal_bearing_deg
+        angles[1, 0] = goal_bearing_deg
         mask = self._every if allowed is None else np.asarray(allowed, np.bool_).reshape(1, 3)
-        self._run(ranges.reshape(1, -1), angles, mask, self._one)
+        self._run(ranges.reshape(1, -1), angles[0], angles[1], mask, self._one)
         return int(self._one[0])
 
     def decide_many(
@@ -365,17 +366,27 @@ class FusedDecider:
         bearings_deg: NDArray[np.float64],
         goal_bearings_deg: NDArray[np.float64],
     ) -> NDArray[np.int64]:
-        """Move indices (n,) for scans (n, beams); a refused scan's entry is ``-code``
-        and the entries after it are not decided (``-99``)."""
+        """Move indices (n,) for float64 scans (n, beams); a refused scan's entry is
+        ``-code`` and the entries after it are not decided (``-99``)."""
         n = len(ranges)
+        if len(self._every) < n:
+            self._every = np.ones((n, 3), dtype=np.bool_)
         choices = np.full(n, -99, dtype=np.int64)
-        angles = np.stack([bearings_deg, goal_bearings_deg], axis=1).astype(np.float64)
-        mask = np.ones((n, 3), dtype=np.bool_)
-        self._run(np.ascontiguousarray(ranges, dtype=np.float64), angles, mask, choices)
+        bearings = np.ascontiguousarray(bearings_deg, dtype=np.float64)
+        goals = np.ascontiguousarray(goal_bearings_deg, dtype=np.float64)
+        self._run(ranges, bearings, goals, self._every[:n], choices)
         return choices
 
-    def _run(self, ranges, angles, allowed, choices) -> None:
+    def _run(self, ranges, bearings, goals, allowed, choices) -> None:
         net = self._net
         fused_decide(
-            ranges, angles, allowed, self._scene, net.ints, net.weights, self._scratch, choices
+            ranges,
+            bearings,
+            goals,
+            allowed,
+            self._scene,
+            net.ints,
+            net.weights,
+            self._scratch,
+            choices,
         )

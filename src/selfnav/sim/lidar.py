@@ -392,13 +392,17 @@ class Lidar:
         """Scans (n, beams) from poses (n, 3) ``[x, y, yaw]`` in one compiled call."""
         return self.add_noise(self.cast_many(poses), rng)
 
-    def cast_many(self, poses: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Exact scans (n, beams), no noise: each row what :meth:`scan` casts from its pose
-        (runs driven together add each run's noise from its own generator)."""
+    def cast_many(
+        self, poses: NDArray[np.float64], out: NDArray[np.float64] | None = None
+    ) -> NDArray[np.float64]:
+        """Exact scans (n, beams), no noise, into ``out`` if given: each row what
+        :meth:`scan` casts from its pose (runs driven together add each run's noise from
+        its own generator)."""
         poses = np.ascontiguousarray(poses, dtype=np.float64)
         if poses.ndim != 2 or poses.shape[1] != 3:
             raise ValueError(f"poses must have shape (n, 3), got {poses.shape}")
-        out = np.empty((poses.shape[0], self.config.beams))
+        if out is None:
+            out = np.empty((poses.shape[0], self.config.beams))
         cast_scans(poses, *self._args(), out)
         return out
 

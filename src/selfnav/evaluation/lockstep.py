@@ -27,9 +27,8 @@ from tqdm.auto import tqdm
 from selfnav.controllers.base import Controller
 from selfnav.evaluation.rollout import START_MODES, Trajectory
 from selfnav.frames import yaw_to_bearing_deg
-from selfnav.sim.collision import sweep_many
 from selfnav.sim.compass import read_bearing_deg
-from selfnav.sim.compiled import Arena
+from selfnav.sim.compiled import Arena, step_runs
 from selfnav.sim.simulator import Simulator
 
 
@@ -52,7 +51,8 @@ class BatchController(Protocol):
 class _Group:
     """Runs that share a world, a lidar and a robot: scanned and moved in one call each."""
 
-    runs: slice | NDArray[np.intp]  # a slice when the runs are consecutive (no copies)
+    runs: NDArray[np.intp]
+    rows: slice | NDArray[np.intp]  # the runs as a slice when consecutive (no copies)
     sim: Simulator
     arena: Arena
 
@@ -66,9 +66,10 @@ def _groups(sims: Sequence[Simulator], plain: NDArray[np.bool_]) -> list[_Group]
     groups = []
     for runs in found.values():
         consecutive = runs == list(range(runs[0], runs[-1] + 1))
-        where = slice(runs[0], runs[-1] + 1) if consecutive else np.array(runs)
+        index = np.array(runs, dtype=np.intp)
+        rows = slice(runs[0], runs[-1] + 1) if consecutive else index
         first = sims[runs[0]]
-        groups.append(_Group(where, first, Arena.build(first.world, first.robot)))
+        groups.append(_Group(index, rows, first, Arena.build(first.world, first.robot)))
     return groups
 
 
@@ -123,6 +124,7 @@ def drive_together(
     scans = np.empty((runs, n, next(iter(beams))), dtype=np.float32)
     poses = np.array([p.as_array() for p in initial])
     ranges = np.empty((runs, scans.shape[2]))
+    records = (ends, collided, lengths, reached)
     for i in tqdm(range(n), desc=desc, unit="step", disable=not progress, mininterval=0.5):
         starts[:, i] = poses
         b = yaw_to_bearing_deg(poses[:, 2])
@@ -132,10 +134,10 @@ def drive_together(
             b[r] = sims[r].bearing_deg
         bearings[:, i] = b
         for g in groups:
-            if isinstance(g.runs, slice):
-                g.sim.lidar.cast_many(poses[g.runs], ranges[g.runs])
+            if isinstance(g.rows, slice):
+                g.sim.lidar.cast_many(poses[g.rows], ranges[g.rows])
             else:
-                ranges[g.runs] = g.sim.lidar.cast_many(poses[g.runs])
+                ranges[g.rows] = g.sim.lidar.cast_many(poses[g.rows])
         for r in noisy:
             sims[r].lidar.add_noise(ranges[r], sims[r].rng)
         for r in stepped:
@@ -146,24 +148,18 @@ def drive_together(
         else:
             d = np.array([each[r].decide(ranges[r], b[r], goals[r]) for r in range(runs)], np.int8)
         chosen[:, i] = d
-        e, hit, travelled = np.empty((runs, 3)), np.empty(runs, bool), np.empty(runs)
         for g in groups:
             a = g.arena
-            moves = a.moves[d[g.runs]]
-            e[g.runs], hit[g.runs], travelled[g.runs] = sweep_many(
-                poses[g.runs], moves, a.bumper, a.polygons, a.centres, a.radii
-            )
+            step_runs(
+                g.runs, poses, d, a.moves, a.bumper, a.polygons, a.centres, a.radii,
+                goal_axis, i, records,
+            )  # fmt: skip
         for r in stepped:
             result = sims[r].step(int(d[r]))
-            e[r], hit[r], travelled[r] = (
-                result.pose.as_array(),
-                result.collided,
-                result.path_length_m,
-            )
-        goal = goal_axis[:, 0] * e[:, 0] + goal_axis[:, 1] * e[:, 1] >= goal_axis[:, 2]
-        ends[:, i], collided[:, i], reached[:, i], lengths[:, i] = e, hit, goal, travelled
-        poses = e
-        for r in np.flatnonzero(hit | goal).tolist():
+            poses[r] = ends[r, i] = result.pose.as_array()
+            collided[r, i], lengths[r, i] = result.collided, result.path_length_m
+            reached[r, i] = result.reached_goal
+        for r in np.flatnonzero(collided[:, i] | reached[:, i]).tolist():
             poses[r] = sims[r].reset(initial[r] if start == "initial" else None).as_array()
     return [
         Trajectory(

@@ -92,6 +92,35 @@ class Arena:
 @njit(cache=True)
 def move(x, y, yaw, decision, moves, bumper, polygons, centres, radii):  # pragma: no cover
     """Drive one decision's arc as ``sweep_many`` does: ``(collided, x, y, yaw)`` after it."""
+    hit, nx, ny, nyaw, _ = sweep(x, y, yaw, decision, moves, bumper, polygons, centres, radii)
+    return hit, nx, ny, nyaw
+
+
+@njit(cache=True)
+def step_runs(
+    runs, poses, decisions, moves, bumper, polygons, centres, radii, goals, column, records
+):  # pragma: no cover - compiled
+    """Each run ``r`` of ``runs`` drives ``decisions[r]`` from ``poses[r]`` as
+    ``Simulator.step`` does, its end becoming ``poses[r]``.
+
+    ``goals`` (runs, 3) is each run's ``Arena.goal``; ``records`` = (ends (runs, n, 3),
+    collided, path lengths, reached goal (runs, n)) get the move at ``column``.
+    """
+    ends, hit, travelled, reached = records
+    for r in runs:
+        h, x, y, yaw, t = sweep(
+            poses[r, 0], poses[r, 1], poses[r, 2], decisions[r], moves, bumper, polygons,
+            centres, radii,
+        )  # fmt: skip
+        ends[r, column, 0], ends[r, column, 1], ends[r, column, 2] = x, y, yaw
+        hit[r, column], travelled[r, column] = h, t
+        reached[r, column] = at_goal(x, y, goals[r])
+        poses[r, 0], poses[r, 1], poses[r, 2] = x, y, yaw
+
+
+@njit(cache=True)
+def sweep(x, y, yaw, decision, moves, bumper, polygons, centres, radii):  # pragma: no cover
+    """:func:`move` and the arc length driven: ``(collided, x, y, yaw, travelled)``."""
     linear, angular = moves[decision, 0], moves[decision, 1]
     if bumper[0] == CIRCLE:
         contact = first_contact(x, y, yaw, linear, angular, bumper[1], polygons, centres, radii)
@@ -105,7 +134,7 @@ def move(x, y, yaw, decision, moves, bumper, polygons, centres, radii):  # pragm
     if hit:
         fraction = contact / linear if linear > 0.0 else 0.0
     nx, ny, nyaw = advance_xyyaw(x, y, yaw, linear, angular, fraction)
-    return hit, nx, ny, nyaw
+    return hit, nx, ny, nyaw, linear * fraction
 
 
 @njit(cache=True)

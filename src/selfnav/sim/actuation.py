@@ -21,7 +21,7 @@ from selfnav.sim.kinematics import advance_xyyaw
 
 @njit(cache=True)
 def move_arc(x, y, yaw, linear, angular, bumper, polygons, centres, radii):  # pragma: no cover
-    """Drive one arc as ``sweep_many`` does: ``(collided, x, y, yaw)`` after it."""
+    """Drive one arc as ``sweep_many`` does: ``(collided, x, y, yaw, travelled)`` after it."""
     if bumper[0] == CIRCLE:
         contact = first_contact(x, y, yaw, linear, angular, bumper[1], polygons, centres, radii)
         hit = contact <= linear
@@ -34,7 +34,7 @@ def move_arc(x, y, yaw, linear, angular, bumper, polygons, centres, radii):  # p
     if hit:
         fraction = contact / linear if linear > 0.0 else 0.0
     nx, ny, nyaw = advance_xyyaw(x, y, yaw, linear, angular, fraction)
-    return hit, nx, ny, nyaw
+    return hit, nx, ny, nyaw, linear * fraction
 
 
 @njit(cache=True)
@@ -54,12 +54,12 @@ def actuated_move(
         angular = angular + motion[1] * rng.standard_normal()
     f = motion[2]
     if f > 0.0 and (previous[0] > 0.0 or previous[1] != 0.0):
-        hit, x, y, yaw = move_arc(
+        hit, x, y, yaw, _ = move_arc(
             x, y, yaw, previous[0] * f, previous[1] * f, bumper, polygons, centres, radii
         )
         if hit:
             return True, x, y, yaw, previous[0], previous[1]
-    hit, x, y, yaw = move_arc(
+    hit, x, y, yaw, _ = move_arc(
         x, y, yaw, linear * (1.0 - f), angular * (1.0 - f), bumper, polygons, centres, radii
     )
     return hit, x, y, yaw, linear, angular

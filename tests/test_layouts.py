@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 
 import numpy as np
@@ -9,9 +10,20 @@ import pytest
 
 from selfnav import Box, Simulator, StartZone, World
 from selfnav.cli import main
-from selfnav.sim import layouts
+from selfnav.sim import arena_variants, layouts
 
-KINDS = [k for k in layouts.KINDS if k != "arena"]
+KINDS = list(layouts.BUILT)
+#: Worlds as generated before the box fields and built layouts shared one registry
+#: (sha256 of ``to_json()``, first 16 hex digits): a kind and seed still give these bytes.
+BEFORE = {
+    ("arena", 1000): "49383e855f421eae",
+    ("rotated", 1000): "acd90cb209c92c64",
+    ("walls", 4): "1b76537e39682d44",
+    ("corridors", 1000): "1f124f67fbd5fdb2",
+    ("office", 4): "313921122a996270",
+    ("maze", 1000): "b7d303e3219978ea",
+    ("forest", 0): "0e79336862a2ce1b",
+}
 
 
 @pytest.fixture(scope="module", params=KINDS)
@@ -23,6 +35,23 @@ def test_same_kind_and_seed_same_world_byte_for_byte(layout):
     again = layouts.generate(layout.kind, seed=4)
     assert again.to_json() == layout.to_json()
     assert layouts.generate(layout.kind, seed=5).to_json() != layout.to_json()
+
+
+@pytest.mark.parametrize(("kind", "seed"), sorted(BEFORE))
+def test_one_registry_keeps_every_kinds_worlds_byte_for_byte(kind, seed):
+    digest = hashlib.sha256(layouts.generate(kind, seed).to_json().encode()).hexdigest()
+    assert digest[:16] == BEFORE[kind, seed]
+
+
+def test_the_registry_holds_the_box_fields_and_the_built_layouts():
+    assert (*layouts.BOX_FIELDS, *layouts.BUILT) == layouts.KINDS
+    assert arena_variants.LAYOUTS == layouts.KINDS  # the old name reads the one registry
+    rotated = layouts.generate("rotated", seed=3)
+    assert rotated.to_json() == World.generate(seed=3, rotated=True).to_json()
+    assert layouts.parse_kinds("all") == layouts.KINDS[1:]
+    assert layouts.parse_kinds(" maze, dense ") == ("maze", "dense")
+    with pytest.raises(ValueError, match="--layouts: unknown layout kind 'castle'"):
+        layouts.parse_kinds("maze,castle")
 
 
 def test_every_layout_is_passable_from_the_start_zone_to_the_goal_end(layout):
@@ -74,6 +103,8 @@ def test_cli_world_kind(tmp_path, capsys):
         main(["world", "--kind", "maze", "--seed", "3", "--out", str(out), "--png", str(png)]) == 0
     )
     assert World.load(out) == layouts.generate("maze", 3)
+    assert main(["world", "--kind", "dense", "--seed", "3", "--out", str(out)]) == 0
+    assert World.load(out) == layouts.generate("dense", 3)  # a box field, same registry
     assert png.stat().st_size > 1000
     assert main(["world", "--kind", "maze", "--rotated", "--out", str(out)]) == 2
     assert "--rotated" in capsys.readouterr().err

@@ -90,7 +90,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from selfnav.evaluation.protocol import evaluate, save_evaluation
-    from selfnav.sim.arena_variants import LAYOUTS, turn_to_goal
+    from selfnav.sim.arena_variants import turn_to_goal
+    from selfnav.sim.layouts import parse_kinds
     from selfnav.viz.plots import plot_trajectories
 
     check_output_dir(args.out)
@@ -101,12 +102,7 @@ def run(args: argparse.Namespace) -> int:
         options["output_bias"] = args.output_bias
     if args.shield:
         options["shield"] = True
-    layouts = [k.strip() for k in args.layouts.split(",") if k.strip()]
-    if layouts == ["all"]:
-        layouts = [k for k in LAYOUTS if k != "arena"]
-    for kind in layouts:
-        if kind not in LAYOUTS:
-            raise ValueError(f"--layouts: unknown kind {kind!r}: expected {', '.join(LAYOUTS)}")
+    layouts = list(parse_kinds(args.layouts, "--layouts"))
     world = world_from_args(args)
     # A generated world is turned so that its far end lies along a quarter-turn goal
     # bearing: --goal-bearing 90 is then the same course with the goal in the east.

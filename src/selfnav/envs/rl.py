@@ -39,9 +39,9 @@ def make_env(world_seed: int = TRAIN_WORLD_SEED, seed: int = 0):
     from gymnasium import spaces
 
     import selfnav.envs  # noqa: F401 - registers the id
-    from selfnav.sim.arena_variants import generate_layout
+    from selfnav.sim import layouts
 
-    env = gym.make("selfnav/Arena-v0", world=generate_layout("arena", world_seed))
+    env = gym.make("selfnav/Arena-v0", world=layouts.generate("arena", world_seed))
     box = env.observation_space
     scaled = spaces.Box(0.0, 1.0, box.shape, np.float32)
     env = gym.wrappers.TransformObservation(env, lambda o: (o / 255.0).astype(np.float32), scaled)

@@ -7,7 +7,7 @@ noise) and, for seeded controllers such as ``random``, the controller; runs are
 independent, so they can go to worker processes and give the same numbers.
 Unseen worlds are the default arena generated with other seeds
 (``UNSEEN_WORLD_SEED + k``), never the training world's, and one world of each
-other layout kind asked for (:data:`selfnav.sim.arena_variants.LAYOUTS`, seed
+other layout kind asked for (:data:`selfnav.sim.layouts.KINDS`, seed
 ``UNSEEN_WORLD_SEED``). With ``turn_worlds`` every generated world is turned so
 its far end lies along the goal bearing (a quarter turn for 90 degrees).
 
@@ -31,7 +31,8 @@ from selfnav.controllers.registry import NEEDS_SIM, SEEDED, load_controller
 from selfnav.evaluation.metrics import HEADLINE, STANDARD, RunMetrics, run_metrics, summarise
 from selfnav.evaluation.rollout import START_MODES, Trajectory, drive
 from selfnav.pools import process_pool
-from selfnav.sim.arena_variants import generate_layout, turn_to_goal
+from selfnav.sim import layouts as world_kinds
+from selfnav.sim.arena_variants import turn_to_goal
 from selfnav.sim.shortest import ShortestPaths
 from selfnav.sim.simulator import Simulator
 from selfnav.sim.world import World
@@ -266,7 +267,7 @@ def evaluate(
     if controller.strip().lower() not in NEEDS_SIM:
         load_controller(controller, **options)
     others = [World.generate(seed=UNSEEN_WORLD_SEED + k) for k in range(unseen_worlds)]
-    others += [generate_layout(kind, UNSEEN_WORLD_SEED) for kind in layouts]
+    others += [world_kinds.generate(kind, UNSEEN_WORLD_SEED) for kind in layouts]
     if turn_worlds:
         others = [turn_to_goal(w, goal_bearing_deg) for w in others]
         if generated:

@@ -12,7 +12,7 @@ from typing import Any
 
 from selfnav.model.spec import DecisionRule
 from selfnav.model.training import TrainConfig
-from selfnav.sim.arena_variants import LAYOUTS
+from selfnav.sim.layouts import BOX_FIELDS, check_kinds
 
 #: Training worlds are generated with seeds from here on: far from the default arena
 #: (0) and from the evaluation's unseen worlds (1000 + k), so none is ever trained on.
@@ -34,7 +34,7 @@ class SelfTrainConfig:
         worlds_per_round: generated worlds per round (one chunk each), layout kinds
             in turn from ``layouts``.
         states_per_world: decisions driven (and labelled) in each.
-        layouts: world kinds trained on (:data:`selfnav.sim.arena_variants.LAYOUTS`).
+        layouts: world kinds trained on (:data:`selfnav.sim.layouts.KINDS`).
         epsilon: share of random moves while the network drives.
         random_episode: moves per random-walk episode in round 0 (from random poses).
         policy_starts: ``zones`` or ``anywhere``: where a driven robot starts again.
@@ -51,7 +51,7 @@ class SelfTrainConfig:
     image: str = "2x67"
     worlds_per_round: int = 12
     states_per_world: int = 12_000
-    layouts: tuple[str, ...] = tuple(LAYOUTS)
+    layouts: tuple[str, ...] = tuple(BOX_FIELDS)
     epsilon: float = 0.1
     random_episode: int = 30
     policy_starts: str = "zones"
@@ -76,9 +76,8 @@ class SelfTrainConfig:
             raise ValueError(f"horizon must be in 1..12, got {self.horizon}")
         if self.worlds_per_round < 1 or self.states_per_world < 100:
             raise ValueError("need worlds_per_round >= 1 and states_per_world >= 100")
-        unknown = [k for k in self.layouts if k not in LAYOUTS]
-        if unknown or not self.layouts:
-            raise ValueError(f"layouts: unknown or none {unknown}: expected {list(LAYOUTS)}")
+        if not check_kinds(self.layouts, "layouts"):
+            raise ValueError("layouts: need at least one world kind")
         if not 0.0 <= self.epsilon <= 1.0:
             raise ValueError(f"epsilon must be in 0..1, got {self.epsilon}")
         if self.image not in ("1x67", "2x67"):

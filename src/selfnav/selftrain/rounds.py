@@ -50,7 +50,7 @@ from selfnav.model.spec import ModelSpec
 from selfnav.pools import process_pool
 from selfnav.selftrain.config import VALIDATION_WORLD_SEED, SelfTrainConfig
 from selfnav.selftrain.driving import drive
-from selfnav.sim.arena_variants import generate_layout
+from selfnav.sim import layouts
 from selfnav.sim.compiled import Arena
 
 SELFTRAIN_FORMAT = "selfnav-selftrain/1"
@@ -71,7 +71,7 @@ def label_chunk(
 ) -> tuple[pa.Table, dict[str, Any]]:
     """Drive one world, label every state visited; the records and a few counts."""
     kind, world_seed = config.world_of(round_index, world_index)
-    world = generate_layout(kind, world_seed)
+    world = layouts.generate(kind, world_seed)
     rng = chunk_rng(config.seed, round_index, world_index)
     rows = int(config.image[0])
     if policy_dir is None:
@@ -217,7 +217,7 @@ def _per_epoch(curves: list[dict]) -> list[dict[str, Any]]:
 def _score(model_dir: Path, config: SelfTrainConfig, workers: int) -> dict[str, Any]:
     from selfnav.evaluation.protocol import evaluate
 
-    world = generate_layout("arena", VALIDATION_WORLD_SEED)
+    world = layouts.generate("arena", VALIDATION_WORLD_SEED)
     e = evaluate(
         str(model_dir),
         world,

@@ -1,32 +1,21 @@
-"""The paper's arena with other box sizes, rotations, density and long walls, and
-worlds turned so that the goal lies along another bearing: courses a controller never
-trained on, for judging how it generalises.
+"""Worlds turned so that the goal lies along another bearing: the same courses, for judging
+whether a controller takes the goal bearing as a parameter. (The world kinds themselves,
+the paper's arena's variants among them, are :mod:`selfnav.sim.layouts`.)
 """
 
 from __future__ import annotations
 
 import math
 
+from selfnav.sim import layouts
 from selfnav.sim.shapes import Box, StartZone
 from selfnav.sim.world import World
 
-#: World kinds beyond the paper's arena, for evaluation on worlds a controller never saw:
-#: ``ArenaConfig`` options by name (``arena`` is the paper's).
-LAYOUTS: dict[str, dict] = {
-    "arena": {},
-    "rotated": {"rotated": True},
-    "small-boxes": {"min_side_m": 0.2, "max_side_m": 0.6, "n_boxes": 200},
-    "large-boxes": {"min_side_m": 1.0, "max_side_m": 2.5, "n_boxes": 100},
-    "dense": {"n_boxes": 210},
-    "walls": {"n_walls": 14, "n_boxes": 110},
-}
-
-
-def generate_layout(kind: str, seed: int = 0) -> World:
-    """A world of one of the :data:`LAYOUTS` kinds, seeded."""
-    if kind not in LAYOUTS:
-        raise ValueError(f"unknown layout {kind!r}: expected one of {', '.join(LAYOUTS)}")
-    return World.generate(seed, **LAYOUTS[kind])
+#: The world kinds' old names, kept for callers: the one registry is
+#: :data:`selfnav.sim.layouts.KINDS` (box fields and built layouts).
+LAYOUTS = layouts.KINDS
+#: :func:`selfnav.sim.layouts.generate` under its old name.
+generate_layout = layouts.generate
 
 
 def turn_to_goal(world: World, goal_bearing_deg: float) -> World:

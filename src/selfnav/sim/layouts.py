@@ -1,18 +1,23 @@
-"""Seeded layouts beyond the paper's box field, each checked passable for the bumper.
+"""Every seeded world kind, in one registry: the paper's box field and its variants, and
+built layouts with rooms and walls, each checked passable for the bumper.
 
-``generate(kind, seed)`` builds a :class:`~selfnav.sim.world.World` of one kind:
+``generate(kind, seed)`` builds a :class:`~selfnav.sim.world.World` of one of
+:data:`KINDS` (``selfnav world --kind``, ``selfnav evaluate --layouts``,
+``SelfTrainConfig.layouts`` and the reports all read this registry):
 
-* ``arena``: the paper's 20 x 100 m box field (``World.generate``);
-* ``corridors``: a long north-south corridor with doorways into side rooms and
-  fire doors across it;
-* ``office``: a floor of rooms on a grid, a door in every wall segment that has
-  one, desks and cabinets inside;
-* ``maze``: walls across the goal direction with a gap at one end, and cups open
-  to the south between them: local minima for anything that only heads north;
-* ``forest``: thin posts, sparse.
+* box fields (:data:`BOX_FIELDS`), the paper's 20 x 100 m arena generator
+  (``World.generate``) with other options: ``arena`` (the paper's), ``rotated``
+  (random yaws), ``small-boxes``, ``large-boxes``, ``dense`` and ``walls`` (long
+  wall segments);
+* built layouts (:data:`BUILT`): ``corridors``, a long north-south corridor with
+  doorways into side rooms and fire doors across it; ``office``, a floor of rooms
+  on a grid, a door in every wall segment that has one, desks and cabinets inside;
+  ``maze``, walls across the goal direction with a gap at one end, and cups open to
+  the south between them (local minima for anything that only heads north);
+  ``forest``, thin posts, sparse.
 
-Every layout puts start zone 0 at the south centre and leaves the goal end (the
-north wall, as the paper's arena) open. A layout is kept only if
+Every built layout puts start zone 0 at the south centre and leaves the goal end
+(the north wall, as the paper's arena) open. A layout is kept only if
 :func:`passable` finds a path for the bumper from start zone 0 to the goal end;
 otherwise the next candidate from the same seed is drawn, so a seed still gives
 one world, byte for byte. Walls are thin boxes: the lidar and the swept
@@ -23,8 +28,9 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -33,7 +39,20 @@ from numpy.typing import NDArray
 from selfnav.sim.shapes import Box, StartZone, WorldError
 from selfnav.sim.world import World
 
-KINDS = ("arena", "corridors", "office", "maze", "forest")
+#: Box-field kinds: ``ArenaConfig`` options by name (``arena`` is the paper's).
+BOX_FIELDS: dict[str, dict[str, Any]] = {
+    "arena": {},
+    "rotated": {"rotated": True},
+    "small-boxes": {"min_side_m": 0.2, "max_side_m": 0.6, "n_boxes": 200},
+    "large-boxes": {"min_side_m": 1.0, "max_side_m": 2.5, "n_boxes": 100},
+    "dense": {"n_boxes": 210},
+    "walls": {"n_walls": 14, "n_boxes": 110},
+}
+#: Built kinds, each with its generator's stream in the seed (``SeedSequence([seed, n])``):
+#: fixed numbers, so a kind's worlds never change when kinds are added.
+BUILT: dict[str, int] = {"corridors": 1, "office": 2, "maze": 3, "forest": 4}
+#: Every world kind: the box fields, then the built layouts.
+KINDS: tuple[str, ...] = (*BOX_FIELDS, *BUILT)
 #: Robot bumper radius the layouts are made passable for, metres (RobotConfig's default).
 BUMPER_RADIUS_M = 0.30
 #: Resolution of the passability grid, metres.
@@ -309,19 +328,37 @@ _BUILDERS: dict[str, Callable[[np.random.Generator], tuple[float, float, list[Bo
 }
 
 
-def generate(kind: str = "arena", seed: int = 0, n_zones: int = 6, **options) -> World:
+def check_kinds(kinds: Iterable[str], field: str) -> tuple[str, ...]:
+    """``kinds`` as a tuple, or one clear error naming ``field`` and the known kinds."""
+    kinds = tuple(kinds)
+    unknown = [k for k in kinds if k not in KINDS]
+    if unknown:
+        expected = ", ".join(KINDS)
+        raise ValueError(f"{field}: unknown layout kind {unknown[0]!r}: expected {expected}")
+    return kinds
+
+
+def parse_kinds(text: str, field: str = "--layouts") -> tuple[str, ...]:
+    """A comma-separated list of kinds; ``all`` is every kind but the paper's arena."""
+    kinds = [k.strip() for k in text.split(",") if k.strip()]
+    if kinds == ["all"]:
+        return tuple(k for k in KINDS if k != "arena")
+    return check_kinds(kinds, field)
+
+
+def generate(kind: str = "arena", seed: int = 0, n_zones: int = 6, **options: Any) -> World:
     """The world of layout ``kind`` for ``seed``: same kind and seed, same world.
 
-    ``options`` go to :class:`~selfnav.sim.worldgen.ArenaConfig` for ``arena``;
-    ``n_zones`` (start zones) applies to the other kinds.
+    ``options`` go to :class:`~selfnav.sim.worldgen.ArenaConfig` for the box fields
+    (over the kind's own); ``n_zones`` (start zones) applies to the built kinds.
     """
     if kind not in KINDS:
         raise ValueError(f"unknown layout kind {kind!r}: expected one of {', '.join(KINDS)}")
-    if kind == "arena":
-        return World.generate(seed=seed, **options)
+    if kind in BOX_FIELDS:
+        return World.generate(seed=seed, **{**BOX_FIELDS[kind], **options})
     if options:
         raise ValueError(f"layout {kind!r} takes no options, got {sorted(options)}")
-    root = np.random.SeedSequence([seed, KINDS.index(kind)])
+    root = np.random.SeedSequence([seed, BUILT[kind]])
     for child in root.spawn(_ATTEMPTS):
         rng = np.random.default_rng(child)
         width, length, boxes = _BUILDERS[kind](rng)

@@ -32,3 +32,17 @@ def test_bad_algo_is_refused(tmp_path):
 
     with pytest.raises(ValueError, match="algo"):
         train_rl("a2c", 10, tmp_path)
+
+
+def test_training_writes_no_sb3_log_folder(tmp_path, monkeypatch):
+    import tempfile
+
+    from selfnav.envs.rl import train_rl
+
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(scratch))
+    monkeypatch.delenv("SB3_LOGDIR", raising=False)
+    meta = train_rl("dqn", 120, tmp_path / "dqn")
+    assert meta["steps_per_second"] > 0 and (tmp_path / "dqn" / "policy.zip").is_file()
+    assert list(scratch.iterdir()) == []  # SB3's default logger would make SB3-<date> here

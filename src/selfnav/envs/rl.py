@@ -33,6 +33,13 @@ def _algo_class(algo: str):
     return {"ppo": PPO, "dqn": DQN}[algo]
 
 
+def _quiet_logger():
+    """A logger with no outputs and no folder: SB3's default makes ``/tmp/SB3-<date>``."""
+    from stable_baselines3.common.logger import Logger
+
+    return Logger(folder=None, output_formats=[])
+
+
 def make_env(world_seed: int = TRAIN_WORLD_SEED, seed: int = 0):
     """The training environment: ``selfnav/Arena-v0`` on a training world, images in 0..1."""
     import gymnasium as gym
@@ -68,7 +75,9 @@ def train_rl(
     # million observations) would take half a gigabyte.
     kwargs = {"n_steps": 512, "batch_size": 64} if algo == "ppo" else {"buffer_size": 50_000}
     model = cls("MlpPolicy", env, seed=seed, verbose=0, device="cpu", **kwargs)
+    model.set_logger(_quiet_logger())
     model.learn(total_timesteps=int(steps))
+    seconds = max(time.perf_counter() - started, 1e-9)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     model.save(str(out / "policy.zip"))
@@ -80,7 +89,8 @@ def train_rl(
         "world_seed": int(world_seed),
         "observation": "image2 / 255",
         "reward": "progress (m along the goal) - 1 per collision + 10 at the goal end",
-        "seconds": round(time.perf_counter() - started, 2),
+        "seconds": round(seconds, 2),
+        "steps_per_second": round(steps / seconds, 1),
     }
     atomic.write_json(out / "rl.json", meta)
     return meta

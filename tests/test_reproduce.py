@@ -18,6 +18,7 @@ from PIL import Image
 
 from selfnav.cli import main
 from selfnav.reproduce import get_profile, reproduce
+from selfnav.reproduce.beyond_plan import BeyondBudget
 from selfnav.reproduce.paper import PAPER_ROWS
 from selfnav.reproduce.plan import BASELINES, plan
 from selfnav.reproduce.profiles import parse_setting
@@ -281,6 +282,77 @@ def test_quick_profile_runs_every_step_and_writes_every_artefact(tmp_path):
     assert set(_rows(outcome.results)) == _expected_ids(get_profile("quick"))
     for name in FIGURE_COLOURS:
         assert (tmp_path / "quick" / name).stat().st_size > 10_000
+
+
+#: A "Beyond the paper" section small enough for the test suite.
+TINY_BEYOND = BeyondBudget(
+    selftrain="quick",
+    selftrain_overrides={
+        "rounds": 2,
+        "worlds_per_round": 1,
+        "states_per_world": 300,
+        "eval_seeds": 1,
+        "eval_decisions": 50,
+    },
+    rl_steps=64,
+    seeds=1,
+    decisions=40,
+    unseen_arenas=0,
+    kinds=("maze",),
+)
+
+
+def test_beyond_the_paper_section_runs_after_the_paper_and_is_timed_on_its_own(copy_of_smoke):
+    pytest.importorskip("stable_baselines3", reason="the RL rows need the rl extra")
+    from selfnav.envs.rl import rl_task
+
+    before = (copy_of_smoke / "results.json").read_bytes()
+    run = lambda: reproduce(  # noqa: E731
+        get_profile("smoke"), copy_of_smoke, workers=2, beyond=TINY_BEYOND, tasks={"rl": rl_task}
+    )
+    outcome = run()
+    assert not outcome.stats.ran  # the paper's steps are all reused ...
+    assert (copy_of_smoke / "results.json").read_bytes() == before  # ... and its results kept
+    kinds = {s.kind for s in outcome.beyond.ran}
+    assert kinds == {"selftrain", "rl", "beyond-evaluate"}
+    beyond = json.loads((copy_of_smoke / "beyond.json").read_text())
+    assert beyond["groups"] == ["training", "maze"]
+    ids = [r["id"] for r in beyond["rows"]]
+    assert ids == [
+        "training_bias/30",
+        "output_bias/0.15",
+        "selftrain/round-0",
+        "selftrain/round-1",
+        "selftrain/shield",
+        "rl/ppo",
+        "rl/dqn",
+        "baseline/vfh",
+        "baseline/potential-field",
+        "baseline/expert",
+    ]
+    for row in beyond["rows"]:
+        for group in beyond["groups"]:
+            figures = row["worlds"][group]
+            assert figures["runs"] == 1 and figures["total_decisions"] == 40
+            assert -1 <= figures["direction"]["mean"] <= 1
+    assert len(beyond["checks"]) == 4
+    assert (copy_of_smoke / "beyond_rounds.png").stat().st_size > 10_000
+    report = (copy_of_smoke / "report.md").read_text()
+    assert "## Beyond the paper: a controller that trains itself" in report
+    assert "| self-trained + shield |" in report and "| PPO |" in report
+    assert "Beyond the paper, timed on its own: 23 steps ran" in report
+    timings = json.loads((copy_of_smoke / "timings.json").read_text())
+    assert timings["beyond_seconds"] > 0 and timings["paper_seconds"] > 0
+    first = (copy_of_smoke / "beyond.json").read_bytes()
+    again = run()  # every step reused, the same figures
+    assert not again.beyond.ran
+    assert {s.key for s in outcome.beyond.ran} <= {s.key for s in again.beyond.reused}
+    assert (copy_of_smoke / "beyond.json").read_bytes() == first
+
+
+def test_the_smoke_profile_has_no_beyond_section(smoke):
+    assert not (smoke / "beyond.json").exists()
+    assert "Beyond the paper" not in (smoke / "report.md").read_text()
 
 
 def test_a_bad_setting_is_one_line_of_error(tmp_path, capsys):

@@ -162,15 +162,3 @@ def test_resume_with_another_config_and_bad_options_are_refused(tmp_path):
         _tiny(layouts=("mars",))
     with pytest.raises(ValueError, match="backend"):
         selftrain(tmp_path / "b", _tiny(), backend="slurm")
-
-
-def test_beyond_the_paper_section_from_the_files_the_commands_write(tmp_path):
-    from selfnav.evaluation.protocol import evaluate
-    from selfnav.reproduce.beyond import beyond_the_paper
-
-    report = selftrain(tmp_path / "m", _tiny(rounds=1), workers=1)
-    vfh = evaluate("vfh", seeds=1, decisions=300, unseen_worlds=1).report()
-    text = beyond_the_paper(report, {"self-trained": report["final"] | vfh, "vfh": vfh})
-    assert text.startswith("## Beyond the paper")
-    assert "| 0 | random walk | 600 |" in text
-    assert "| vfh | default arena |" in text and "| vfh | 1 unseen worlds |" in text

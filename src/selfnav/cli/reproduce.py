@@ -58,6 +58,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="FIELD=VALUE",
         help="change one profile field, e.g. --set decisions=500 --set biases=0,30 (repeatable)",
     )
+    p.add_argument(
+        "--no-beyond",
+        action="store_true",
+        help="skip the 'Beyond the paper' section (self-training, RL baselines, every layout)",
+    )
     p.add_argument("--quiet", action="store_true", help="no per-step lines")
     p.set_defaults(func=run)
 
@@ -85,12 +90,33 @@ def run(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         echo=None if args.quiet else print,
         command=command,
+        beyond=not args.no_beyond,
+        tasks=_rl_task(),
     )
+    # The paper's experiments and the section beyond it are timed apart (issue 13).
+    beyond_seconds = 0.0 if outcome.beyond is None else outcome.beyond.seconds
     for f in outcome.results["findings"]:
         print(f"{f['verdict']:>15}: {f['claim']}")
     print(
         f"{len(outcome.stats.ran)} steps ran, {len(outcome.stats.reused)} reused, "
-        f"{outcome.seconds:.1f} s; report: {outcome.files['markdown']} "
+        f"{outcome.seconds - beyond_seconds:.1f} s; report: {outcome.files['markdown']} "
         f"(and {outcome.files['html'].name}, results.json, figures) in {args.out}"
     )
+    if outcome.beyond is not None:
+        b = outcome.beyond
+        print(
+            f"beyond the paper: {len(b.ran)} steps ran, {len(b.reused)} reused, "
+            f"{b.seconds:.1f} s; {outcome.files['beyond']}"
+        )
     return 0
+
+
+def _rl_task() -> dict:
+    """The RL baselines' step, where stable-baselines3 is installed (else no RL rows)."""
+    import importlib.util
+
+    if importlib.util.find_spec("stable_baselines3") is None:
+        return {}
+    from selfnav.envs.rl import rl_task
+
+    return {"rl": rl_task}

@@ -94,3 +94,17 @@ def train_rl(
     }
     atomic.write_json(out / "rl.json", meta)
     return meta
+
+
+def rl_task(config: dict[str, Any], inputs: list[Path], out: Path, context: dict) -> dict:
+    """``selfnav reproduce``'s step that trains one baseline (a runner task, see
+    :mod:`selfnav.reproduce.runner`); the CLI hands it to the report's pipeline, which
+    sits below this layer."""
+    meta = train_rl(
+        str(config["algo"]),
+        int(config["steps"]),
+        out,
+        seed=int(config["seed"]),
+        world_seed=int(config["world_seed"]),
+    )
+    return {"steps": meta["steps"], "seconds": meta["seconds"]}

@@ -9,18 +9,22 @@ from __future__ import annotations
 
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from selfnav import atomic
+from selfnav.reproduce.beyond import beyond_results, write_beyond
+from selfnav.reproduce.beyond import blocks as beyond_blocks
+from selfnav.reproduce.beyond_plan import BUDGETS, BeyondBudget, beyond_plan
+from selfnav.reproduce.beyond_steps import TASKS as BEYOND_TASKS
 from selfnav.reproduce.figures import write_figures
 from selfnav.reproduce.plan import Plan, plan
 from selfnav.reproduce.profiles import ReproduceProfile
 from selfnav.reproduce.report import write_report
 from selfnav.reproduce.results import collect_results, write_json
-from selfnav.reproduce.runner import Runner, RunStats
+from selfnav.reproduce.runner import Runner, RunStats, Task
 from selfnav.reproduce.step_kinds import TASKS
 
 CACHE_DIR = "cache"
@@ -35,6 +39,7 @@ class Outcome:
     results: dict[str, Any]
     files: dict[str, Path]
     seconds: float
+    beyond: RunStats | None = None
 
 
 def reproduce(
@@ -45,6 +50,8 @@ def reproduce(
     progress: bool = False,
     echo: Callable[[str], None] | None = None,
     command: str = "",
+    beyond: BeyondBudget | bool = True,
+    tasks: Mapping[str, Task] | None = None,
 ) -> Outcome:
     """Run (or finish) the reproduction of ``profile`` in ``out``.
 
@@ -56,6 +63,9 @@ def reproduce(
         progress: progress bars during collection.
         echo: called with a line per step (ran or reused).
         command: the command line, for the report.
+        beyond: the "Beyond the paper" section's budget; ``True``: the profile's
+            (:data:`~selfnav.reproduce.beyond_plan.BUDGETS`, none for ``smoke``), ``False``: none.
+        tasks: more step kinds (the command line adds ``rl``, the RL baselines).
     """
     if backend not in ("local", "ray"):
         raise ValueError(f"unknown backend {backend!r}: expected local or ray")
@@ -78,6 +88,11 @@ def reproduce(
     files: dict[str, Path] = {"results": write_json(results, out / "results.json")}
     files.update(write_figures(the_plan, runner.cache, results, out))
     seconds = time.perf_counter() - started
+    budget = BUDGETS.get(profile.name) if beyond is True else beyond or None
+    section: tuple[RunStats, list[tuple]] | None = None
+    if budget is not None:
+        runner.tasks = {**TASKS, **BEYOND_TASKS, **(tasks or {})}
+        section = _beyond(profile, the_plan, budget, runner, out, files)
     run_info = {
         "ran": len(stats.ran),
         "reused": len(stats.reused),
@@ -85,7 +100,13 @@ def reproduce(
         "by_kind": stats.seconds_by_kind(),
         "command": command or f"selfnav reproduce --profile {profile.name} --out {out}",
     }
-    files.update(write_report(results, run_info, out))
+    if section is not None:
+        run_info["beyond"] = {
+            "ran": len(section[0].ran),
+            "reused": len(section[0].reused),
+            "seconds": section[0].seconds,
+        }
+    files.update(write_report(results, run_info, out, section[1] if section else ()))
     timings = {
         "seconds": round(time.perf_counter() - started, 2),
         "steps_seconds": round(stats.seconds, 2),
@@ -95,6 +116,35 @@ def reproduce(
         "workers": workers,
         "backend": backend,
     }
+    if section is not None:
+        timings["paper_seconds"] = round(seconds, 2)
+        timings["beyond_seconds"] = round(section[0].seconds, 2)
+        timings["beyond_step_seconds_by_kind"] = section[0].seconds_by_kind()
     files["timings"] = out / "timings.json"
     atomic.write_json(files["timings"], timings)
-    return Outcome(the_plan, stats, results, files, time.perf_counter() - started)
+    return Outcome(
+        the_plan,
+        stats,
+        results,
+        files,
+        time.perf_counter() - started,
+        None if section is None else section[0],
+    )
+
+
+def _beyond(
+    profile: ReproduceProfile,
+    the_plan: Plan,
+    budget: BeyondBudget,
+    runner: Runner,
+    out: Path,
+    files: dict[str, Path],
+) -> tuple[RunStats, list[tuple]]:
+    """Run the "Beyond the paper" steps (timed on their own) and write their files."""
+    bplan = beyond_plan(profile, the_plan, budget, with_rl="rl" in runner.tasks)
+    stats = runner.run(bplan.steps())
+    results = beyond_results(bplan, runner.cache, profile)
+    files.update(write_beyond(results, bplan, runner.cache, out))
+    trained = {"selftrain": bplan.selftrain, **bplan.rl}
+    costs = {name: float(runner.cache.info(s)["seconds"]) for name, s in trained.items()}
+    return stats, beyond_blocks(results, costs)

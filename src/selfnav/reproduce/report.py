@@ -46,6 +46,8 @@ _CAPTIONS = {
     "figA1": "Figure A1: the arena.",
     "figA2": "Figure A2: training progress (validation stays low: one image can have several "
     "good moves).",
+    "beyond": "Self-training rounds: success, direction and collision avoidance on the "
+    "validation world after each round.",
 }
 
 
@@ -124,8 +126,11 @@ def _metric_table(rows: list[dict[str, Any]]) -> tuple[list[str], list[list[str]
     return header, body
 
 
-def blocks(results: dict[str, Any], run_info: dict[str, Any]) -> list[tuple]:
-    """The report's content, in order."""
+def blocks(
+    results: dict[str, Any], run_info: dict[str, Any], extra: list[tuple] | tuple = ()
+) -> list[tuple]:
+    """The report's content, in order; ``extra`` (the "Beyond the paper" section) before
+    "This run"."""
     prof = results["profile"]
     out: list[tuple] = [
         ("h", 1, "selfnav: the paper's experiments, reproduced"),
@@ -188,6 +193,7 @@ def blocks(results: dict[str, Any], run_info: dict[str, Any]) -> list[tuple]:
     out.append(("img", "fig2", FIGURES["fig2"]))
     out.append(("img", "figA2", FIGURES["figA2"]))
     out.append(("img", "figA1", FIGURES["figA1"]))
+    out += extra
     out.append(("h", 2, "This run"))
     out.append(
         (
@@ -198,6 +204,15 @@ def blocks(results: dict[str, Any], run_info: dict[str, Any]) -> list[tuple]:
             f"{TABLE_FILES['A3']} and {TABLE_FILES['A4']}; every row in results.json.",
         )
     )
+    if "beyond" in run_info:
+        b = run_info["beyond"]
+        out.append(
+            (
+                "p",
+                f"Beyond the paper, timed on its own: {b['ran']} steps ran and {b['reused']} "
+                f"were reused in {b['seconds']:.1f} s; every figure in beyond.json.",
+            )
+        )
     return out
 
 
@@ -266,9 +281,11 @@ def to_html(content: list[tuple], figure_dir: Path) -> str:
     )
 
 
-def write_report(results: dict[str, Any], run_info: dict[str, Any], out: Path) -> dict[str, Path]:
+def write_report(
+    results: dict[str, Any], run_info: dict[str, Any], out: Path, extra: list[tuple] | tuple = ()
+) -> dict[str, Path]:
     """report.md, report.html and the two table CSVs into ``out`` (figures already there)."""
-    content = blocks(results, run_info)
+    content = blocks(results, run_info, extra)
     md = out / "report.md"
     atomic.write_text(md, to_markdown(content))
     page = out / "report.html"

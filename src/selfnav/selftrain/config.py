@@ -12,7 +12,7 @@ from typing import Any
 
 from selfnav.model.spec import DecisionRule
 from selfnav.model.training import TrainConfig
-from selfnav.sim.layouts import BOX_FIELDS, check_kinds
+from selfnav.sim.layouts import KINDS, check_kinds
 
 #: Training worlds are generated with seeds from here on: far from the default arena
 #: (0) and from the evaluation's unseen worlds (1000 + k), so none is ever trained on.
@@ -34,7 +34,8 @@ class SelfTrainConfig:
         worlds_per_round: generated worlds per round (one chunk each), layout kinds
             in turn from ``layouts``.
         states_per_world: decisions driven (and labelled) in each.
-        layouts: world kinds trained on (:data:`selfnav.sim.layouts.KINDS`).
+        layouts: world kinds trained on (:data:`selfnav.sim.layouts.KINDS`): every kind
+            by default, so rooms, corridors, mazes and posts are seen as well as box fields.
         epsilon: share of random moves while the network drives.
         random_episode: moves per random-walk episode in round 0 (from random poses).
         policy_starts: ``zones`` or ``anywhere``: where a driven robot starts again.
@@ -51,7 +52,7 @@ class SelfTrainConfig:
     image: str = "2x67"
     worlds_per_round: int = 12
     states_per_world: int = 12_000
-    layouts: tuple[str, ...] = tuple(BOX_FIELDS)
+    layouts: tuple[str, ...] = KINDS
     epsilon: float = 0.1
     random_episode: int = 30
     policy_starts: str = "zones"
@@ -104,8 +105,8 @@ class SelfTrainConfig:
 PROFILES = {
     "quick": SelfTrainConfig(
         rounds=2,
-        worlds_per_round=8,
-        states_per_world=8_000,
+        worlds_per_round=10,
+        states_per_world=6_400,
         train=TrainConfig(
             learning_rate=2e-3, epochs=5, batch_size=256, optimizer="adam", validation_fraction=0.1
         ),

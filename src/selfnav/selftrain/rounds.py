@@ -132,12 +132,15 @@ def label_chunk(
     return table, stats
 
 
-def _chunk_job(args: tuple) -> tuple[pa.Table, dict[str, Any]]:
+def _chunk_job(args: tuple) -> tuple[pa.Table, dict[str, Any], float]:
+    """One chunk in a worker: its records, counts and the CPU seconds it took there."""
     config, round_index, world_index, policy_dir = args
     import numba
 
     numba.set_num_threads(1)
-    return label_chunk(config, round_index, world_index, policy_dir)
+    cpu = time.process_time()
+    table, stats = label_chunk(config, round_index, world_index, policy_dir)
+    return table, stats, time.process_time() - cpu
 
 
 def _shard_name(world_index: int) -> str:
@@ -145,9 +148,10 @@ def _shard_name(world_index: int) -> str:
 
 
 def _map_chunks(
-    jobs: list[tuple], workers: int, backend: str, done: Callable[[pa.Table, dict], None]
+    jobs: list[tuple], workers: int, backend: str, done: Callable[[pa.Table, dict, float], None]
 ) -> None:
-    """Run chunk jobs here, in worker processes or on Ray; ``done`` gets each result."""
+    """Run chunk jobs here, in worker processes or on Ray; ``done`` gets each result and
+    the CPU seconds its worker spent (0 here: this process's own clock counts it)."""
     if backend == "ray":
         ray = import_ray()
         started_here = not ray.is_initialized()
@@ -172,7 +176,7 @@ def _map_chunks(
                     done(*future.result())
     else:
         for job in jobs:
-            done(*label_chunk(*job))
+            done(*label_chunk(*job), 0.0)
 
 
 def _training_set(out: Path, upto: int, config: SelfTrainConfig) -> LabelledSet:
@@ -214,17 +218,20 @@ def _per_epoch(curves: list[dict]) -> list[dict[str, Any]]:
     return out
 
 
-def _score(model_dir: Path, config: SelfTrainConfig, workers: int) -> dict[str, Any]:
+def _lap(timings: dict[str, float], name: str, wall0: float, cpu0: float, extra: float = 0.0):
+    """Wall and CPU seconds of one phase (CPU: this process's since ``cpu0``, plus
+    ``extra`` from workers): on a shared machine wall / CPU says how much it waited."""
+    timings[f"{name} s"] = round(time.perf_counter() - wall0, 2)
+    timings[f"{name} cpu s"] = round(time.process_time() - cpu0 + extra, 2)
+
+
+def _score(model_dir: Path, config: SelfTrainConfig) -> dict[str, Any]:
+    """The round's network on the validation world, in this process: a few thousand
+    decisions take seconds, less than starting worker processes would."""
     from selfnav.evaluation.protocol import evaluate
 
     world = layouts.generate("arena", VALIDATION_WORLD_SEED)
-    e = evaluate(
-        str(model_dir),
-        world,
-        seeds=config.eval_seeds,
-        decisions=config.eval_decisions,
-        workers=workers,
-    )
+    e = evaluate(str(model_dir), world, seeds=config.eval_seeds, decisions=config.eval_decisions)
     report = e.report()
     keys = ("direction", "north_time", "collision_avoidance", "success_rate", "spl")
     out: dict[str, Any] = {"world_id": world.world_id}
@@ -283,7 +290,7 @@ def selftrain(
             rounds.append(json.loads(summary_path.read_text()))
             policy = str(round_dir)
             continue
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         data_dir.mkdir(parents=True, exist_ok=True)
         atomic.remove_partial_files(data_dir)
         have = {p.stem for p in records.list_shards(data_dir)}
@@ -297,23 +304,33 @@ def selftrain(
             mininterval=0.5,
         )
 
-        def done(table: pa.Table, stats: dict, data_dir: Path = data_dir, bar=bar) -> None:
+        worker_cpu = [0.0]
+
+        def done(
+            table: pa.Table,
+            stats: dict,
+            cpu: float,
+            data_dir: Path = data_dir,
+            bar=bar,
+            worker_cpu: list[float] = worker_cpu,
+        ) -> None:
             records.write_shard(data_dir, table, _shard_name(stats["world"]), stats=stats)
+            worker_cpu[0] += cpu
             bar.update(stats["states"])
 
         jobs = [(config, k, w, policy) for w in todo]
         _map_chunks(jobs, workers, backend, done)
         bar.close()
         chunks = [records.shard_stats(p) for p in records.list_shards(data_dir)]
-        timings[f"round {k} data s"] = round(time.perf_counter() - t0, 2)
-        t0 = time.perf_counter()
+        _lap(timings, f"round {k} data", t0, c0, worker_cpu[0])
+        t0, c0 = time.perf_counter(), time.process_time()
         data = _training_set(out, k, config)
         init, train_config = None, config.train
         if policy is not None and config.warm_epochs:
             init = load_model(policy).tensors
             train_config = replace(config.train, epochs=config.warm_epochs)
         result = train(data, spec, train_config, progress=progress, init=init)
-        timings[f"round {k} training s"] = round(time.perf_counter() - t0, 2)
+        _lap(timings, f"round {k} training", t0, c0)
         if round_dir.exists():
             shutil.rmtree(round_dir)
         meta = {
@@ -327,9 +344,9 @@ def selftrain(
             shutil.rmtree(tmp_dir)
         save_model(tmp_dir, spec, result.tensors, meta)
         write_curves_csv(result.curves, tmp_dir / "curves.csv")
-        t0 = time.perf_counter()
-        evaluation = _score(tmp_dir, config, workers)
-        timings[f"round {k} evaluation s"] = round(time.perf_counter() - t0, 2)
+        t0, c0 = time.perf_counter(), time.process_time()
+        evaluation = _score(tmp_dir, config)
+        _lap(timings, f"round {k} evaluation", t0, c0)
         training = {k2: v for k2, v in result.summary.items() if k2 != "seconds"}
         summary = {
             "round": k,
@@ -368,5 +385,8 @@ def selftrain(
     }
     atomic.write_json(out / REPORT_FILE, report)
     timings["total s (this invocation)"] = round(time.perf_counter() - started, 2)
+    timings["total cpu s (this invocation)"] = round(
+        sum(v for key, v in timings.items() if key.endswith(" cpu s")), 2
+    )
     atomic.write_json(out / "timings.json", timings)
     return report

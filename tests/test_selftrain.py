@@ -124,6 +124,10 @@ def test_selftrain_cli_writes_a_loadable_exportable_model(tmp_path, capsys):
         assert key in first["evaluation"]
     assert first["curve"][0]["epoch"] == 1
     assert (out / "rounds.png").stat().st_size > 1000
+    timings = json.loads((out / "timings.json").read_text())  # wall and CPU, per phase
+    for phase in ("round 0 data", "round 1 training", "round 1 evaluation"):
+        assert timings[f"{phase} s"] >= 0 and timings[f"{phase} cpu s"] > 0
+    assert timings["total cpu s (this invocation)"] > 0
     assert load_model(out).spec.heads == "multilabel"
     assert load_controller(str(out)).decide(np.full(667, np.inf), 0.0) is not None
     assert main(["export", str(out), "--onnx", str(tmp_path / "m.onnx")]) == 0

@@ -65,8 +65,8 @@ BUDGETS: dict[str, BeyondBudget] = {
         selftrain="quick",
         selftrain_overrides={
             "rounds": 2,
-            "worlds_per_round": 4,
-            "states_per_world": 3000,
+            "worlds_per_round": 10,  # one world of each kind
+            "states_per_world": 1200,
             "eval_seeds": 1,
             "eval_decisions": 500,
         },

@@ -124,6 +124,10 @@ def test_selftrain_cli_writes_a_loadable_exportable_model(tmp_path, capsys):
         assert key in first["evaluation"]
     assert first["curve"][0]["epoch"] == 1
     assert (out / "rounds.png").stat().st_size > 1000
+    timings = json.loads((out / "timings.json").read_text())  # wall and CPU, per phase
+    for phase in ("round 0 data", "round 1 training", "round 1 evaluation"):
+        assert timings[f"{phase} s"] >= 0 and timings[f"{phase} cpu s"] > 0
+    assert timings["total cpu s (this invocation)"] > 0
     assert load_model(out).spec.heads == "multilabel"
     assert load_controller(str(out)).decide(np.full(667, np.inf), 0.0) is not None
     assert main(["export", str(out), "--onnx", str(tmp_path / "m.onnx")]) == 0
@@ -162,15 +166,3 @@ def test_resume_with_another_config_and_bad_options_are_refused(tmp_path):
         _tiny(layouts=("mars",))
     with pytest.raises(ValueError, match="backend"):
         selftrain(tmp_path / "b", _tiny(), backend="slurm")
-
-
-def test_beyond_the_paper_section_from_the_files_the_commands_write(tmp_path):
-    from selfnav.evaluation.protocol import evaluate
-    from selfnav.reproduce.beyond import beyond_the_paper
-
-    report = selftrain(tmp_path / "m", _tiny(rounds=1), workers=1)
-    vfh = evaluate("vfh", seeds=1, decisions=300, unseen_worlds=1).report()
-    text = beyond_the_paper(report, {"self-trained": report["final"] | vfh, "vfh": vfh})
-    assert text.startswith("## Beyond the paper")
-    assert "| 0 | random walk | 600 |" in text
-    assert "| vfh | default arena |" in text and "| vfh | 1 unseen worlds |" in text

@@ -59,7 +59,7 @@ from selfnav.executors import (
 from selfnav.model.spec import ModelSpec
 from selfnav.selftrain.config import VALIDATION_WORLD_SEED, SelfTrainConfig
 from selfnav.selftrain.driving import drive
-from selfnav.sim.arena_variants import generate_layout
+from selfnav.sim import layouts
 from selfnav.sim.compiled import Arena
 
 SELFTRAIN_FORMAT = "selfnav-selftrain/1"
@@ -79,7 +79,7 @@ def label_chunk(
 ) -> tuple[pa.Table, dict[str, Any]]:
     """Drive one world, label every state visited; the records and a few counts."""
     kind, world_seed = config.world_of(round_index, world_index)
-    world = generate_layout(kind, world_seed)
+    world = layouts.generate(kind, world_seed)
     rng = chunk_rng(config.seed, round_index, world_index)
     rows = int(config.image[0])
     if policy_dir is None:
@@ -140,16 +140,24 @@ def label_chunk(
     return table, stats
 
 
-def _chunk_job(args: tuple) -> tuple[pa.Table, dict[str, Any]]:
+def _chunk_job(args: tuple) -> tuple[pa.Table, dict[str, Any], float]:
+    """One chunk in a worker: its records, counts and the CPU seconds it took there.
+
+    The policy network comes as its directory, or (a Ray task, maybe on a machine
+    without this disk) as its packed files.
+    """
     config, round_index, world_index, policy = args
     import numba
 
     numba.set_num_threads(1)
+    cpu = time.process_time()
     if not isinstance(policy, dict):
-        return label_chunk(config, round_index, world_index, policy)
-    with tempfile.TemporaryDirectory(prefix="selfnav-policy-") as policy_dir:
-        unpack_directory(policy, policy_dir)
-        return label_chunk(config, round_index, world_index, policy_dir)
+        table, stats = label_chunk(config, round_index, world_index, policy)
+    else:
+        with tempfile.TemporaryDirectory(prefix="selfnav-policy-") as policy_dir:
+            unpack_directory(policy, policy_dir)
+            table, stats = label_chunk(config, round_index, world_index, policy_dir)
+    return table, stats, time.process_time() - cpu
 
 
 def _shard_name(world_index: int) -> str:
@@ -161,15 +169,16 @@ def _map_chunks(
     workers: int,
     backend: str,
     address: str | None,
-    done: Callable[[pa.Table, dict], None],
+    done: Callable[[pa.Table, dict, float], None],
 ) -> None:
-    """Run chunk jobs here, in worker processes or on Ray; ``done`` gets each result.
+    """Run chunk jobs here, in worker processes or on Ray; ``done`` gets each result and
+    the CPU seconds its worker spent (0 here: this process's own clock counts it).
 
     A Ray task gets the policy network's files (it may run on a machine without this disk).
     """
     if backend == "local" and (workers == 1 or len(jobs) <= 1):
         for job in jobs:
-            done(*label_chunk(*job))
+            done(*label_chunk(*job), 0.0)
         return
     if backend == "ray":
         jobs = [(*job[:3], None if job[3] is None else pack_directory(job[3])) for job in jobs]
@@ -221,17 +230,20 @@ def _per_epoch(curves: list[dict]) -> list[dict[str, Any]]:
     return out
 
 
-def _score(model_dir: Path, config: SelfTrainConfig, workers: int) -> dict[str, Any]:
+def _lap(timings: dict[str, float], name: str, wall0: float, cpu0: float, extra: float = 0.0):
+    """Wall and CPU seconds of one phase (CPU: this process's since ``cpu0``, plus
+    ``extra`` from workers): on a shared machine wall / CPU says how much it waited."""
+    timings[f"{name} s"] = round(time.perf_counter() - wall0, 2)
+    timings[f"{name} cpu s"] = round(time.process_time() - cpu0 + extra, 2)
+
+
+def _score(model_dir: Path, config: SelfTrainConfig) -> dict[str, Any]:
+    """The round's network on the validation world, in this process: a few thousand
+    decisions take seconds, less than starting worker processes would."""
     from selfnav.evaluation.protocol import evaluate
 
-    world = generate_layout("arena", VALIDATION_WORLD_SEED)
-    e = evaluate(
-        str(model_dir),
-        world,
-        seeds=config.eval_seeds,
-        decisions=config.eval_decisions,
-        workers=workers,
-    )
+    world = layouts.generate("arena", VALIDATION_WORLD_SEED)
+    e = evaluate(str(model_dir), world, seeds=config.eval_seeds, decisions=config.eval_decisions)
     report = e.report()
     keys = ("direction", "north_time", "collision_avoidance", "success_rate", "spl")
     out: dict[str, Any] = {"world_id": world.world_id}
@@ -243,7 +255,7 @@ def _score(model_dir: Path, config: SelfTrainConfig, workers: int) -> dict[str, 
 def _score_packed(model: dict[str, bytes], config: SelfTrainConfig) -> dict[str, Any]:
     """:func:`_score` of a network sent as its files (a Ray task on any machine)."""
     with tempfile.TemporaryDirectory(prefix="selfnav-score-") as model_dir:
-        return _score(unpack_directory(model, model_dir), config, workers=1)
+        return _score(unpack_directory(model, model_dir), config)
 
 
 def _check_or_write_config(out: Path, config: SelfTrainConfig, resume: bool) -> None:
@@ -316,7 +328,7 @@ def _selftrain(
             rounds.append(json.loads(summary_path.read_text()))
             policy = str(round_dir)
             continue
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         data_dir.mkdir(parents=True, exist_ok=True)
         atomic.remove_partial_files(data_dir)
         have = {p.stem for p in records.list_shards(data_dir)}
@@ -330,16 +342,26 @@ def _selftrain(
             mininterval=0.5,
         )
 
-        def done(table: pa.Table, stats: dict, data_dir: Path = data_dir, bar=bar) -> None:
+        worker_cpu = [0.0]
+
+        def done(
+            table: pa.Table,
+            stats: dict,
+            cpu: float,
+            data_dir: Path = data_dir,
+            bar=bar,
+            worker_cpu: list[float] = worker_cpu,
+        ) -> None:
             records.write_shard(data_dir, table, _shard_name(stats["world"]), stats=stats)
+            worker_cpu[0] += cpu
             bar.update(stats["states"])
 
         jobs = [(config, k, w, policy) for w in todo]
         _map_chunks(jobs, workers, backend, address, done)
         bar.close()
         chunks = [records.shard_stats(p) for p in records.list_shards(data_dir)]
-        timings[f"round {k} data s"] = round(time.perf_counter() - t0, 2)
-        t0 = time.perf_counter()
+        _lap(timings, f"round {k} data", t0, c0, worker_cpu[0])
+        t0, c0 = time.perf_counter(), time.process_time()
         data = _training_set(out, k, config)
         init, train_config = None, config.train
         if policy is not None and config.warm_epochs:
@@ -347,7 +369,7 @@ def _selftrain(
             train_config = replace(config.train, epochs=config.warm_epochs)
         shown = progress and backend == "local"
         result = run_once(backend, address, train, data, spec, train_config, shown, init=init)
-        timings[f"round {k} training s"] = round(time.perf_counter() - t0, 2)
+        _lap(timings, f"round {k} training", t0, c0)
         if round_dir.exists():
             shutil.rmtree(round_dir)
         meta = {
@@ -361,12 +383,12 @@ def _selftrain(
             shutil.rmtree(tmp_dir)
         save_model(tmp_dir, spec, result.tensors, meta)
         write_curves_csv(result.curves, tmp_dir / "curves.csv")
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         if backend == "local":
-            evaluation = _score(tmp_dir, config, workers)
+            evaluation = _score(tmp_dir, config)
         else:
             evaluation = run_once(backend, address, _score_packed, pack_directory(tmp_dir), config)
-        timings[f"round {k} evaluation s"] = round(time.perf_counter() - t0, 2)
+        _lap(timings, f"round {k} evaluation", t0, c0)
         training = {k2: v for k2, v in result.summary.items() if k2 != "seconds"}
         summary = {
             "round": k,
@@ -405,5 +427,8 @@ def _selftrain(
     }
     atomic.write_json(out / REPORT_FILE, report)
     timings["total s (this invocation)"] = round(time.perf_counter() - started, 2)
+    timings["total cpu s (this invocation)"] = round(
+        sum(v for key, v in timings.items() if key.endswith(" cpu s")), 2
+    )
     atomic.write_json(out / "timings.json", timings)
     return report

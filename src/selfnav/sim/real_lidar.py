@@ -3,7 +3,8 @@
 One place for the order the lidar realism is applied in, so the simulator and the
 collectors scan alike: cast (the URG-04LX's own beams when asked, skewed along
 the motion when the scan takes time), resample onto the configured beams, the
-plain lidar's own noise model, then :func:`selfnav.sim.realism.range_errors`.
+plain lidar's own noise model, then :func:`selfnav.sim.realism.range_errors` (which
+resamples and adds the noise in one pass when the plain model is off).
 """
 
 from __future__ import annotations
@@ -60,7 +61,10 @@ class RealLidar:
             ranges = skewed_scans(self._cast, poses, velocity, self.scan_time_s, self.period_s)
         else:
             ranges = self._cast.scan_many(poses)
-        if self._index is not None:
-            ranges = np.ascontiguousarray(ranges[:, self._index])
-        ranges = self.lidar.add_noise(ranges, rng)
-        return range_errors(ranges, self.realism, self.lidar.config, rng)
+        index = self._index
+        c = self.lidar.config
+        if c.noise or c.dropout_prob > 0:  # the plain lidar's own model comes first
+            if index is not None:
+                ranges, index = np.ascontiguousarray(ranges[:, index]), None
+            ranges = self.lidar.add_noise(ranges, rng)
+        return range_errors(ranges, self.realism, c, rng, index)

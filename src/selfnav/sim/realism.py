@@ -35,6 +35,7 @@ import math
 from dataclasses import dataclass, field, fields
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 from selfnav.sim.lidar import LidarConfig
@@ -291,22 +292,70 @@ def bernoulli_positions(n: int, p: float, rng: np.random.Generator) -> NDArray[n
     return every[every < n].astype(np.intp)
 
 
+@njit(cache=True)
+def _pick(source, index, out):  # pragma: no cover - compiled
+    """``out[i, j] = source[i, index[j]]``; returns how many of them are finite."""
+    finite = 0
+    for i in range(out.shape[0]):
+        for j in range(out.shape[1]):
+            r = source[i, index[j]]
+            out[i, j] = r
+            if math.isfinite(r):
+                finite += 1
+    return finite
+
+
+@njit(cache=True)
+def _add_noise(
+    ranges, normals, near_sigma, near_limit, far_fraction, max_range, min_range
+):  # pragma: no cover - compiled
+    """Move the k-th finite range by ``normals[k]`` sigmas of the datasheet's error, in
+    place, REP 117 re-encoded."""
+    flat = ranges.reshape(-1)
+    k = 0
+    for i in range(flat.shape[0]):
+        r = flat[i]
+        if not math.isfinite(r):
+            continue
+        sigma = near_sigma if r <= near_limit else far_fraction * r
+        r += normals[k] * sigma
+        k += 1
+        if r > max_range:
+            r = math.inf
+        elif r < min_range:
+            r = -math.inf
+        flat[i] = r
+
+
 def range_errors(
-    ranges: NDArray[np.float64], config: LidarRealism, lidar: LidarConfig, rng: np.random.Generator
+    ranges: NDArray[np.float64],
+    config: LidarRealism,
+    lidar: LidarConfig,
+    rng: np.random.Generator,
+    index: NDArray[np.intp] | None = None,
 ) -> NDArray[np.float64]:
-    """Noise, spurious short returns and dropouts (in place when ``ranges`` is
-    contiguous), REP 117 kept."""
-    ranges = np.ascontiguousarray(ranges)
+    """Noise, spurious short returns and dropouts, REP 117 kept, as a new array.
+
+    ``index`` picks each output beam's source column first (the URG-04LX's beams
+    resampled onto the configured ones); None keeps the columns as they are.
+    """
+    ranges = np.ascontiguousarray(ranges, dtype=np.float64)
+    columns = np.arange(ranges.shape[-1]) if index is None else index
+    source = ranges.reshape(-1, ranges.shape[-1])
+    out = np.empty((source.shape[0], len(columns)))
+    finite = _pick(source, np.ascontiguousarray(columns, dtype=np.intp), out)
     if config.noise:
-        finite = np.isfinite(ranges)
-        r = ranges[finite]
-        sigma = np.where(
-            r <= config.near_limit_m, config.near_sigma_m, config.far_sigma_fraction * r
+        normals = rng.standard_normal(finite, dtype=np.float32)
+        _add_noise(
+            out,
+            normals,
+            config.near_sigma_m,
+            config.near_limit_m,
+            config.far_sigma_fraction,
+            lidar.max_range_m,
+            lidar.min_range_m,
         )
-        r += rng.standard_normal(r.shape, dtype=np.float32) * sigma
-        r[r > lidar.max_range_m] = np.inf
-        r[r < lidar.min_range_m] = -np.inf
-        ranges[finite] = r
+    ranges = out.reshape((*ranges.shape[:-1], len(columns)))
     flat = ranges.reshape(-1)
     if config.spurious_prob > 0:
         hit = bernoulli_positions(flat.size, config.spurious_prob, rng)

@@ -8,9 +8,9 @@ is the same arc at a negative fraction ``-tau / period``).
 
 The skewed scan is cast in ``SKEW_GROUPS`` runs of consecutive beams, each from
 the pose at its middle beam's time: a beam's origin is then at most
-``scan_time / (2 * SKEW_GROUPS)`` (3.1 ms of 100 ms) from its true one, which for
-the paper's moves (0.45 m and 20.4 deg in 3.2 s) is under 0.5 mm and 0.02 deg,
-twenty times below the datasheet's 10 mm range noise.
+``scan_time / (2 * SKEW_GROUPS)`` (12.5 ms of 100 ms) from its true one, which for
+the paper's moves (0.45 m and 20.4 deg in 3.2 s) is under 1.8 mm and 0.08 deg,
+five times below the datasheet's 10 mm range noise.
 
 De-skewing undoes it as far as odometry knows the motion: each beam's return is
 placed from the pose odometry gives for its time, carried into the frame of the
@@ -31,7 +31,7 @@ from selfnav.sim.kinematics import advance_xyyaw
 from selfnav.sim.lidar import Lidar, LidarConfig, cast_candidates, encode, grid_candidates
 
 #: Runs of beams cast from one pose in a skewed scan.
-SKEW_GROUPS = 8
+SKEW_GROUPS = 4
 
 
 def beam_fractions(config: LidarConfig, scan_time_s: float, period_s: float) -> NDArray:

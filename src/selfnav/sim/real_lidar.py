@@ -12,8 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from selfnav.sim.lidar import Lidar, LidarConfig
-from selfnav.sim.obstacles import Obstacles
+from selfnav.sim.lidar import Lidar
 from selfnav.sim.realism import LidarRealism, nearest_beams, range_errors, urg_config
 from selfnav.sim.skew import skewed_scans
 
@@ -37,12 +36,6 @@ class RealLidar:
             urg = urg_config(lidar.config)
             self._cast = Lidar(lidar.obstacles, urg)
             self._index = nearest_beams(urg, lidar.config)
-
-    @classmethod
-    def build(
-        cls, obstacles: Obstacles, config: LidarConfig, realism: LidarRealism, period_s: float
-    ) -> RealLidar:
-        return cls(Lidar(obstacles, config), realism, period_s)
 
     @property
     def scan_time_s(self) -> float:

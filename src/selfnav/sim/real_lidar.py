@@ -3,7 +3,8 @@
 One place for the order the lidar realism is applied in, so the simulator and the
 collectors scan alike: cast (the URG-04LX's own beams when asked, skewed along
 the motion when the scan takes time), resample onto the configured beams, the
-plain lidar's own noise model, then :func:`selfnav.sim.realism.range_errors`.
+plain lidar's own noise model, then :func:`selfnav.sim.realism.range_errors` (which
+resamples and adds the noise in one pass when the plain model is off).
 """
 
 from __future__ import annotations
@@ -11,9 +12,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from selfnav.sim.lidar import Lidar, LidarConfig
+from selfnav.sim.lidar import Lidar
 from selfnav.sim.movers import MoverField, MoverLidar, lidar_for
-from selfnav.sim.obstacles import Obstacles
 from selfnav.sim.realism import LidarRealism, nearest_beams, range_errors, urg_config
 from selfnav.sim.skew import skewed_scans
 
@@ -46,12 +46,6 @@ class RealLidar:
             self._cast = lidar_for(lidar.obstacles, urg, movers)
             self._index = nearest_beams(urg, lidar.config)
 
-    @classmethod
-    def build(
-        cls, obstacles: Obstacles, config: LidarConfig, realism: LidarRealism, period_s: float
-    ) -> RealLidar:
-        return cls(Lidar(obstacles, config), realism, period_s)
-
     @property
     def scan_time_s(self) -> float:
         return self.realism.scan_time_ms / 1000.0
@@ -72,7 +66,10 @@ class RealLidar:
                     self._cast.overlay(row, x, y, yaw)
         else:
             ranges = self._cast.scan_many(poses)
-        if self._index is not None:
-            ranges = np.ascontiguousarray(ranges[:, self._index])
-        ranges = self.lidar.add_noise(ranges, rng)
-        return range_errors(ranges, self.realism, self.lidar.config, rng)
+        index = self._index
+        c = self.lidar.config
+        if c.noise or c.dropout_prob > 0:  # the plain lidar's own model comes first
+            if index is not None:
+                ranges, index = np.ascontiguousarray(ranges[:, index]), None
+            ranges = self.lidar.add_noise(ranges, rng)
+        return range_errors(ranges, self.realism, c, rng, index)

@@ -288,3 +288,19 @@ def test_a_bad_setting_is_one_line_of_error(tmp_path, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert "--set expects FIELD=VALUE" in err and "Traceback" not in err
+
+
+def test_the_report_has_the_generalisation_table_beside_results_json(smoke):
+    suite = json.loads((smoke / "suite.json").read_text())
+    worlds = {r["world"] for r in suite["rows"]}
+    assert worlds == {"arena", "map"} and {r["motion"] for r in suite["rows"]} == {
+        "static",
+        "moving",
+    }
+    controllers = {r["controller"] for r in suite["rows"]}
+    assert {"expert", "vfh", "potential-field", "greedy"} < controllers
+    assert any(c.startswith("train supervised 2x67") for c in controllers)  # a network of the run
+    report = (smoke / "report.md").read_text()
+    assert "## Generalisation: world kinds, realism, moving obstacles" in report
+    assert "suite" not in (smoke / "results.json").read_text()
+    assert (smoke / "suite.png").stat().st_size > 1000 and (smoke / "suite.csv").exists()

@@ -18,6 +18,7 @@ collisions per km (:mod:`selfnav.evaluation.metrics`).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from dataclasses import dataclass, field
@@ -48,7 +49,10 @@ _SHORTEST: dict[tuple[str, float, float], ShortestPaths] = {}
 
 def shortest_paths(world: World, bumper_radius_m: float, goal_bearing_deg: float) -> ShortestPaths:
     """The (cached) shortest-path field of a world for SPL: to its goal point if it has
-    one (the world id covers the point), else to the goal end along the bearing."""
+    one (the world id covers the point), else to the goal end along the bearing. Movers
+    do not count: the field is that of the static world, shared with and without them."""
+    if world.movers:
+        world = dataclasses.replace(world, movers=())
     key = (world.world_id, float(bumper_radius_m), float(goal_bearing_deg))
     if key not in _SHORTEST:
         if len(_SHORTEST) > 32:

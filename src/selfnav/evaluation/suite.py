@@ -44,14 +44,18 @@ MOTIONS = ("static", "moving")
 FIGURES = ("direction", "success_rate", "spl", "collision_avoidance", "collisions_per_km")
 
 
-def suite_world(kind: str, moving: bool, movers: int) -> World:
-    """The world of a column: a layout kind (or ``map``), with ``movers`` people if moving."""
+def suite_world(kind: str, moving: bool, movers: int, base: World | None = None) -> World:
+    """The world of a column: a layout kind (or ``map``; ``base`` if already built), with
+    ``movers`` people if moving."""
     if kind not in WORLDS:
         raise ValueError(f"unknown world kind {kind!r}: expected one of {', '.join(WORLDS)}")
-    world = (
-        World.from_map(SAMPLE_MAP) if kind == "map" else layouts.generate(kind, UNSEEN_WORLD_SEED)
-    )
-    return scatter(world, movers, seed=0) if moving else world
+    if base is None:
+        base = (
+            World.from_map(SAMPLE_MAP)
+            if kind == "map"
+            else layouts.generate(kind, UNSEEN_WORLD_SEED)
+        )
+    return scatter(base, movers, seed=0) if moving else base
 
 
 @dataclass(frozen=True)
@@ -64,12 +68,13 @@ class Cell:
     motion: str
     world_id: str
     runs: list[RunResult] = field(default_factory=list)
+    label: str = ""
 
     def row(self) -> dict[str, Any]:
         """The cell as one flat record: its labels, then mean figures (None: no episode)."""
         s = summarise([r.metrics for r in self.runs])
         return {
-            "controller": Path(self.controller).name,
+            "controller": self.label or Path(self.controller).name,
             "world": self.world,
             "realism": self.realism,
             "motion": self.motion,
@@ -114,8 +119,8 @@ class Suite:
         )
         lines = [head, "|" + "---|" * 8]
         for r in self.rows():
-            cells = [_pct(r[k]) for k in ("direction", "success_rate", "spl")]
-            cells.append(_pct(r["collision_avoidance"], 2))
+            cells = [percent(r[k]) for k in ("direction", "success_rate", "spl")]
+            cells.append(percent(r["collision_avoidance"], 2))
             lines.append(
                 f"| {r['controller']} | {r['world']} | {r['realism']} | {r['motion']} | "
                 + " | ".join(cells)
@@ -132,13 +137,15 @@ class Suite:
         return buffer.getvalue()
 
 
-def _pct(value: float | None, digits: int = 1) -> str:
+def percent(value: float | None, digits: int = 1) -> str:
+    """A fraction as a table cell: ``12.3 %``, or ``-`` for none."""
     return "-" if value is None else f"{100 * value:.{digits}f} %"
 
 
 def _job(args: tuple) -> list[RunResult]:
-    controller, world_dict, seeds, decisions, start, realism = args
-    world = World.from_dict(world_dict)
+    controller, world, seeds, decisions, start, realism = args
+    if not isinstance(world, World):  # sent to a worker as its dictionary
+        world = World.from_dict(world)
     return [
         run_one(controller, {}, world, s, decisions, start=start, realism=realism) for s in seeds
     ]
@@ -155,6 +162,7 @@ def run_suite(
     start: str = "initial",
     workers: int = 1,
     progress: bool = False,
+    labels: dict[str, str] | None = None,
 ) -> Suite:
     """Every controller x world x realism x motion, ``seeds`` runs of ``decisions`` each.
 
@@ -168,6 +176,7 @@ def run_suite(
             ``random`` (the paper's start zones).
         workers: processes the cells spread over.
         progress: a progress bar over the cells.
+        labels: names to show for controllers (default: a path's last part).
     """
     for name, given, allowed in (
         ("realism", realisms, PROFILES),
@@ -188,13 +197,21 @@ def run_suite(
     for c in controllers:  # fail fast, here, on a bad name or model path
         if c.strip().lower() not in NEEDS_SIM:
             load_controller(c)
-    built = {(k, m): suite_world(k, m == "moving", movers) for k in worlds for m in motions}
-    labels = [(c, k, r, m) for c in controllers for k in worlds for r in realisms for m in motions]
+    bases = {k: suite_world(k, False, 0) for k in worlds}
+    built = {
+        (k, m): suite_world(k, m == "moving", movers, bases[k]) for k in worlds for m in motions
+    }
+    ids = {key: w.world_id for key, w in built.items()}
+    grid = [(c, k, r, m) for c in controllers for k in worlds for r in realisms for m in motions]
     seed_list = list(range(seeds))
-    jobs = [(c, built[k, m].to_dict(), seed_list, decisions, start, r) for c, k, r, m in labels]
+    pooled = workers > 1 and len(grid) > 1
+    jobs = [
+        (c, built[k, m].to_dict() if pooled else built[k, m], seed_list, decisions, start, r)
+        for c, k, r, m in grid
+    ]
     started = time.perf_counter()
     bar = tqdm(total=len(jobs), desc="suite", unit="cell", disable=not progress)
-    if workers > 1 and len(jobs) > 1:
+    if pooled:
         with process_pool(min(workers, len(jobs)), preload=["selfnav.evaluation.suite"]) as pool:
             results = []
             for runs in pool.map(_job, jobs):
@@ -207,8 +224,8 @@ def run_suite(
             bar.update()
     bar.close()
     cells = [
-        Cell(c, k, r, m, built[k, m].world_id, runs)
-        for (c, k, r, m), runs in zip(labels, results, strict=True)
+        Cell(c, k, r, m, ids[k, m], runs, (labels or {}).get(c, ""))
+        for (c, k, r, m), runs in zip(grid, results, strict=True)
     ]
     return Suite(cells, decisions, seed_list, movers, start, time.perf_counter() - started)
 

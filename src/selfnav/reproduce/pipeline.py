@@ -22,6 +22,7 @@ from selfnav.reproduce.report import write_report
 from selfnav.reproduce.results import collect_results, write_json
 from selfnav.reproduce.runner import Runner, RunStats
 from selfnav.reproduce.step_kinds import TASKS
+from selfnav.reproduce.suite_step import publish, report_blocks, suite_task
 
 CACHE_DIR = "cache"
 
@@ -67,7 +68,7 @@ def reproduce(
     the_plan = plan(profile)
     runner = Runner(
         out / CACHE_DIR,
-        TASKS,
+        {**TASKS, "suite": suite_task},
         workers=workers,
         context={"workers": workers, "backend": backend, "progress": progress},
         log=out / "steps.log",
@@ -77,6 +78,8 @@ def reproduce(
     results = collect_results(the_plan, runner.cache)
     files: dict[str, Path] = {"results": write_json(results, out / "results.json")}
     files.update(write_figures(the_plan, runner.cache, results, out))
+    # The generalisation table: its own files (results.json holds the paper's only).
+    files.update(publish(runner.cache, the_plan.extra[0], out))
     seconds = time.perf_counter() - started
     run_info = {
         "ran": len(stats.ran),
@@ -85,7 +88,7 @@ def reproduce(
         "by_kind": stats.seconds_by_kind(),
         "command": command or f"selfnav reproduce --profile {profile.name} --out {out}",
     }
-    files.update(write_report(results, run_info, out))
+    files.update(write_report(results, run_info, out, report_blocks(out)))
     timings = {
         "seconds": round(time.perf_counter() - started, 2),
         "steps_seconds": round(stats.seconds, 2),

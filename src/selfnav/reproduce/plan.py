@@ -19,6 +19,7 @@ from typing import Any
 
 from selfnav.reproduce.profiles import ReproduceProfile
 from selfnav.reproduce.runner import Step
+from selfnav.reproduce.suite_step import suite_step
 
 BASELINES = ("expert", "random", "vfh", "potential-field")
 EXPERIMENTS = ("training_bias", "output_bias", "baseline")
@@ -54,12 +55,15 @@ class Plan:
     profile: ReproduceProfile
     data: dict[str, Step]
     rows: list[Row]
+    #: Steps beside the paper's rows: the generalisation table (its own files, not in
+    #: results.json; :mod:`selfnav.reproduce.suite_step`).
+    extra: list[Step] = field(default_factory=list)
 
     def steps(self) -> list[Step]:
         """Data first, then networks (they unlock most work), then evaluations."""
         models = {m.key: m for r in self.rows for m in r.models}
         evals = [e for r in self.rows for e in r.evaluations]
-        return [*self.data.values(), *models.values(), *evals]
+        return [*self.data.values(), *models.values(), *evals, *self.extra]
 
     def row(self, row_id: str) -> Row | None:
         return next((r for r in self.rows if r.id == row_id), None)
@@ -255,4 +259,4 @@ def plan(profile: ReproduceProfile) -> Plan:
                 eval_steps(profile, name, name, options),
             )
         )
-    return Plan(profile, data, rows)
+    return Plan(profile, data, rows, [suite_step(profile.name, rows)])

@@ -46,6 +46,8 @@ _CAPTIONS = {
     "figA1": "Figure A1: the arena.",
     "figA2": "Figure A2: training progress (validation stays low: one image can have several "
     "good moves).",
+    "suite": "Generalisation: success of each controller by world, realism and static (s) or "
+    "moving (m) obstacles.",
 }
 
 
@@ -266,9 +268,17 @@ def to_html(content: list[tuple], figure_dir: Path) -> str:
     )
 
 
-def write_report(results: dict[str, Any], run_info: dict[str, Any], out: Path) -> dict[str, Path]:
-    """report.md, report.html and the two table CSVs into ``out`` (figures already there)."""
+def write_report(
+    results: dict[str, Any],
+    run_info: dict[str, Any],
+    out: Path,
+    extra: list[tuple] | None = None,
+) -> dict[str, Path]:
+    """report.md, report.html and the two table CSVs into ``out`` (figures already there);
+    ``extra`` blocks (the generalisation table) come before the closing "This run"."""
     content = blocks(results, run_info)
+    if extra:
+        content[-2:-2] = extra
     md = out / "report.md"
     atomic.write_text(md, to_markdown(content))
     page = out / "report.html"

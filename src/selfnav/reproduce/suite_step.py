@@ -1,0 +1,125 @@
+"""The generalisation table in a reproduction: one cached step after the paper's, and
+its section of the report.
+
+It runs :func:`selfnav.evaluation.suite.run_suite` on the reference controllers and
+two of the reproduction's own networks (the supervised 2x67 benchmark and an
+unsupervised 2x67 network trained with bias), sized by the profile: a few cells of
+a few decisions in ``quick`` and ``smoke``, every world, profile and motion
+otherwise. It writes its own files (``suite.json``, ``suite.csv``, ``suite.md``,
+``suite.png``) and never touches ``results.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+from typing import Any
+
+from selfnav import atomic
+from selfnav.evaluation.suite import CONTROLLERS, MOTIONS, WORLDS, percent, run_suite, save_suite
+from selfnav.reproduce.runner import Step, StepCache
+from selfnav.reproduce.step_kinds import MODEL_DIR
+from selfnav.sim.realism import PROFILES
+
+#: Suite sizes by profile name; any other profile gets ``full``.
+SIZES: dict[str, dict[str, Any]] = {
+    "smoke": {"worlds": ["arena", "map"], "realisms": ["none"], "decisions": 10, "seeds": 1},
+    "quick": {
+        "worlds": ["arena", "maze", "map"],
+        "realisms": ["none", "harsh"],
+        "decisions": 30,
+        "seeds": 1,
+    },
+    "full": {"worlds": list(WORLDS), "realisms": list(PROFILES), "decisions": 500, "seeds": 2},
+}
+#: The reproduction's networks in the table, by row id; a training-bias row is added.
+CNN_ROWS = ("supervised/2x67",)
+FILES = ("suite.json", "suite.csv", "suite.md", "suite.png")
+
+
+def _bias_row(rows: list[Any]) -> str | None:
+    """The unsupervised training-bias row nearest the paper's best bias (30 %)."""
+    biased = [r for r in rows if r.id.startswith("training_bias/") and r.models]
+    best = min(biased, key=lambda r: abs(r.settings.get("bias_percent", 0.0) - 30.0), default=None)
+    return best.id if best else None
+
+
+def suite_step(profile_name: str, rows: list[Any]) -> Step:
+    """The step: its configuration is the table's size and controllers; it depends on
+    the first network of each CNN row it shows (``rows``: the plan's
+    :class:`~selfnav.reproduce.plan.Row` list)."""
+    size = SIZES.get(profile_name, SIZES["full"])
+    by_id = {r.id: r for r in rows}
+    ids = [i for i in (*CNN_ROWS, _bias_row(rows)) if i in by_id and by_id[i].models]
+    models = [by_id[i].models[0] for i in ids]
+    config = {
+        **size,
+        "controllers": list(CONTROLLERS),
+        "networks": [m.name for m in models],
+        "motions": list(MOTIONS),
+        "movers": 4,
+    }
+    return Step("suite", "generalisation table", config, tuple(models), inline=True)
+
+
+def suite_task(config: dict[str, Any], inputs: list[Path], out: Path, context: dict) -> dict:
+    """Run the table with the networks of ``inputs``; its files go into the step's folder."""
+    from selfnav.viz.suite import plot_suite
+
+    networks = [str(path / MODEL_DIR) for path in inputs]
+    suite = run_suite(
+        [*config["controllers"], *networks],
+        config["worlds"],
+        config["realisms"],
+        config["motions"],
+        movers=int(config["movers"]),
+        seeds=int(config["seeds"]),
+        decisions=int(config["decisions"]),
+        workers=int(context.get("workers", 1)),
+        # Networks by their training steps' names, not the cache's folder names.
+        labels=dict(zip(networks, config["networks"], strict=True)),
+    )
+    save_suite(suite, out)
+    plot_suite(suite.rows(), out / "suite.png")
+    return {"cells": len(suite.cells)}
+
+
+def publish(cache: StepCache, step: Step, out: Path) -> dict[str, Path]:
+    """Copy the step's files into the reproduction's folder."""
+    files = {}
+    for name in FILES:
+        target = out / name
+        with atomic.atomic_path(target) as tmp:
+            shutil.copyfile(cache.path(step) / name, tmp)
+        files[name] = target
+    return files
+
+
+def report_blocks(out: Path) -> list[tuple]:
+    """The report's section: the table of ``suite.json`` and its figure."""
+    report = json.loads((out / "suite.json").read_text())
+    header = ["controller", "world", "realism", "motion", "direction", "success", "SPL"]
+    header.append("collision avoidance")
+    pct = percent
+    body = [
+        [r["controller"], r["world"], r["realism"], r["motion"]]
+        + [pct(r[k]) for k in ("direction", "success_rate", "spl")]
+        + [pct(r["collision_avoidance"], 2)]
+        for r in report["rows"]
+    ]
+    worlds = ", ".join(dict.fromkeys(r["world"] for r in report["rows"]))
+    text = (
+        f"Every controller on worlds it never trained on ({worlds}; "
+        f"map: the shipped office floor, judged at its goal point), with the perfect robot and "
+        f"realism profiles, static and with {report['movers']} people walking through: "
+        f"{len(report['seeds'])} run(s) of {report['decisions']:,} decisions per cell, every "
+        "episode from the initial start. Also in suite.csv, suite.json and suite.png; "
+        "`selfnav evaluate --suite` makes bigger ones."
+    )
+    return [
+        ("h", 2, "Generalisation: world kinds, realism, moving obstacles"),
+        ("p", text),
+        ("table", header, body),
+        ("img", "suite", "suite.png"),
+    ]

@@ -60,7 +60,7 @@ def suite_step(profile_name: str, rows: list[Any]) -> Step:
         "motions": list(MOTIONS),
         "movers": 4,
     }
-    return Step("suite", "generalisation table", config, tuple(models), inline=True)
+    return Step("suite", "generalisation table", config, tuple(models))
 
 
 def suite_task(config: dict[str, Any], inputs: list[Path], out: Path, context: dict) -> dict:
@@ -76,7 +76,8 @@ def suite_task(config: dict[str, Any], inputs: list[Path], out: Path, context: d
         movers=int(config["movers"]),
         seeds=int(config["seeds"]),
         decisions=int(config["decisions"]),
-        workers=int(context.get("workers", 1)),
+        # One process: the runner's pool runs it beside the other steps.
+        workers=1,
         # Networks by their training steps' names, not the cache's folder names.
         labels=dict(zip(networks, config["networks"], strict=True)),
     )

@@ -182,3 +182,10 @@ def test_the_env_restarts_movers_on_reset_so_episodes_repeat():
     first, second = episode(), episode()
     assert all(np.array_equal(a, b) for a, b in zip(first, second, strict=True))
     assert env.sim.movers is not None and len(env.world.movers) == 5
+
+
+def test_the_expert_plans_around_movers_where_they_are():
+    # A person standing in the robot's way: the expert goes round, never into them.
+    world = World(6.0, 20.0, (), (StartZone(3.0, 8.0, 0.5),), movers=(_person(3.0, 10.0),))
+    report = evaluate("expert", world, seeds=1, decisions=30, start="initial").report()
+    assert report["collisions"] == 0 and report["direction"]["mean"] > 0.5

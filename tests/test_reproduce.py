@@ -138,7 +138,8 @@ def test_report_sets_the_paper_beside_ours_and_says_what_reproduces(smoke):
     for verdict_line in ("0 % training bias already heads", "30 % is the best training bias"):
         assert verdict_line in md
     page = (out / "report.html").read_text()
-    assert page.count("data:image/png;base64,") == len(FIGURE_COLOURS)
+    # Every figure inline, and the generalisation table's (suite.png).
+    assert page.count("data:image/png;base64,") == len(FIGURE_COLOURS) + 1
     assert "<table>" in page
 
 

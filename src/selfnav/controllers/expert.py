@@ -198,13 +198,19 @@ class Expert:
         self._plan(pose.x, pose.y, pose.yaw, out)
         return out[1:].copy()
 
-    def choose(self, pose: Pose, goal_bearing_deg: float | None = None) -> Decision:
+    def choose(
+        self,
+        pose: Pose,
+        goal_bearing_deg: float | None = None,
+        also: tuple[NDArray, NDArray, NDArray] | None = None,
+    ) -> Decision:
         """The best move from ``pose``, towards ``goal_bearing_deg`` if given (a goal
-        point's bearing from ``pose``) instead of the planner's own goal bearing."""
+        point's bearing from ``pose``) instead of the planner's own goal bearing, and
+        around ``also`` (polygons, centres, radii: movers where they are now) too."""
         goal = self.arena.goal
         if goal_bearing_deg is not None:
             goal = np.array([*goal_direction(goal_bearing_deg), 0.0])
-        return Decision(self._plan(pose.x, pose.y, pose.yaw, np.empty(4), goal))
+        return Decision(self._plan(pose.x, pose.y, pose.yaw, np.empty(4), goal, also))
 
     def choose_xyyaw(self, x: float, y: float, yaw: float) -> int:
         """The best move's number (1..3) from a pose given as numbers (no Pose built)."""
@@ -217,8 +223,14 @@ class Expert:
         yaw: float,
         out: NDArray[np.float64],
         goal: NDArray[np.float64] | None = None,
+        also: tuple[NDArray, NDArray, NDArray] | None = None,
     ) -> int:
         a, c = self.arena, self.config
+        polygons, centres, radii = a.polygons, a.centres, a.radii
+        if also is not None:
+            polygons = np.concatenate([polygons, also[0]])
+            centres = np.concatenate([centres, also[1]])
+            radii = np.concatenate([radii, also[2]])
         return int(
             plan(
                 float(x),
@@ -227,9 +239,9 @@ class Expert:
                 c.depth,
                 a.moves,
                 a.bumper,
-                a.polygons,
-                a.centres,
-                a.radii,
+                polygons,
+                centres,
+                radii,
                 a.goal if goal is None else goal,
                 c.heading_weight,
                 c.clearance_weight,
@@ -245,7 +257,9 @@ class ExpertController:
 
     The scan and bearing it is given are ignored: it plans from the true pose in
     the simulator's world, towards the goal bearing of each call (with a goal point,
-    a bearing that changes every move: one planner serves them all).
+    a bearing that changes every move: one planner serves them all). Movers it sees
+    where they are at each decision, as if they stood still there (discs as the
+    squares around them): it does not predict their motion, so it can still be hit.
     """
 
     def __init__(self, sim, depth: int = 4, config: ExpertConfig | None = None) -> None:
@@ -266,6 +280,8 @@ class ExpertController:
     def decide(
         self, ranges: NDArray[np.float64], bearing_deg: float, goal_bearing_deg: float = 0.0
     ) -> Decision:
+        movers = self.sim.movers
+        also = movers.footprints() if movers is not None else None
         if self.sim.goal_point is not None:
-            return self.expert().choose(self.sim.pose, goal_bearing_deg)
-        return self.expert(goal_bearing_deg).choose(self.sim.pose)
+            return self.expert().choose(self.sim.pose, goal_bearing_deg, also)
+        return self.expert(goal_bearing_deg).choose(self.sim.pose, also=also)

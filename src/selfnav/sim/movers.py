@@ -41,7 +41,7 @@ from selfnav.sim.collision import (
 from selfnav.sim.geometry import point_polygon_distance
 from selfnav.sim.kinematics import advance_xyyaw
 from selfnav.sim.lidar import Lidar, LidarConfig, cast_scan_grid, cast_scans
-from selfnav.sim.obstacles import Obstacles
+from selfnav.sim.obstacles import Obstacles, box_polygons
 from selfnav.sim.shapes import MOVER_SHAPES, Mover, WorldError
 from selfnav.sim.world import World
 
@@ -262,6 +262,15 @@ class MoverField:
                 start.x, start.y, start.yaw, linear, angular, upto, bumper, self.table, path
             )
         )
+
+    def footprints(self) -> tuple[NDArray, NDArray, NDArray]:
+        """The movers now as obstacle polygons (discs as the squares around them), their
+        bounding-circle centres and radii: what :class:`~selfnav.sim.obstacles.Obstacles`
+        holds, for a planner that treats them as standing still."""
+        t = self.table
+        rows = np.column_stack([t[:, 1], t[:, 2], 2 * t[:, 3], 2 * t[:, 4], np.zeros(len(t))])
+        polygons = np.ascontiguousarray(box_polygons(rows))
+        return polygons, np.ascontiguousarray(t[:, 1:3]), np.hypot(t[:, 3], t[:, 4])
 
     def gap(self, x: float, y: float, yaw: float, bumper: NDArray[np.float64]) -> float:
         """Smallest distance from the bumper at a pose to any mover now (inf: none)."""

@@ -200,3 +200,10 @@ def test_under_harsh_realism_a_mover_is_seen_in_skewed_scans_and_caught_under_la
     sim.reset(Pose(5.0, 10.0, math.pi / 2))
     result = sim.step("STRAIGHT")
     assert result.collided and result.path_length_m < 0.1
+
+
+def test_the_expert_plans_around_movers_where_they_are():
+    # A person standing in the robot's way: the expert goes round, never into them.
+    world = World(6.0, 20.0, (), (StartZone(3.0, 8.0, 0.5),), movers=(_person(3.0, 10.0),))
+    report = evaluate("expert", world, seeds=1, decisions=30, start="initial").report()
+    assert report["collisions"] == 0 and report["direction"]["mean"] > 0.5

@@ -112,7 +112,7 @@ def test_reproduce_on_ray_writes_the_same_steps_and_results_as_local(local_ray, 
     here = reproduce(profile, tmp_path / "local", workers=2)
     there = reproduce(profile, tmp_path / "ray", workers=2, backend="ray")
     kinds = {s.kind for s in there.stats.ran}
-    assert kinds == {"collect", "train", "evaluate"} and not there.stats.reused
+    assert kinds == {"collect", "train", "evaluate", "suite"} and not there.stats.reused
     assert len(there.stats.ran) == len(here.stats.ran)
     local_json = (tmp_path / "local" / "results.json").read_bytes()
     assert (tmp_path / "ray" / "results.json").read_bytes() == local_json

@@ -139,7 +139,8 @@ def test_report_sets_the_paper_beside_ours_and_says_what_reproduces(smoke):
     for verdict_line in ("0 % training bias already heads", "30 % is the best training bias"):
         assert verdict_line in md
     page = (out / "report.html").read_text()
-    assert page.count("data:image/png;base64,") == len(FIGURE_COLOURS)
+    # Every figure inline, and the generalisation table's (suite.png).
+    assert page.count("data:image/png;base64,") == len(FIGURE_COLOURS) + 1
     assert "<table>" in page
 
 
@@ -360,3 +361,19 @@ def test_a_bad_setting_is_one_line_of_error(tmp_path, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert "--set expects FIELD=VALUE" in err and "Traceback" not in err
+
+
+def test_the_report_has_the_generalisation_table_beside_results_json(smoke):
+    suite = json.loads((smoke / "suite.json").read_text())
+    worlds = {r["world"] for r in suite["rows"]}
+    assert worlds == {"arena", "map"} and {r["motion"] for r in suite["rows"]} == {
+        "static",
+        "moving",
+    }
+    controllers = {r["controller"] for r in suite["rows"]}
+    assert {"expert", "vfh", "potential-field", "greedy"} < controllers
+    assert any(c.startswith("train supervised 2x67") for c in controllers)  # a network of the run
+    report = (smoke / "report.md").read_text()
+    assert "## Generalisation: world kinds, realism, moving obstacles" in report
+    assert "suite" not in (smoke / "results.json").read_text()
+    assert (smoke / "suite.png").stat().st_size > 1000 and (smoke / "suite.csv").exists()

@@ -28,6 +28,7 @@ from selfnav.reproduce.report import write_report
 from selfnav.reproduce.results import collect_results, write_json
 from selfnav.reproduce.runner import Runner, RunStats, Task
 from selfnav.reproduce.step_kinds import BATCHES, TASKS
+from selfnav.reproduce.suite_step import publish, report_blocks, suite_task
 
 CACHE_DIR = "cache"
 
@@ -86,7 +87,7 @@ def reproduce(
     the_plan = plan(profile)
     runner = Runner(
         out / CACHE_DIR,
-        TASKS,
+        {**TASKS, "suite": suite_task},
         workers=workers,
         context={"workers": workers, "backend": backend, "address": address, "progress": progress},
         log=out / "steps.log",
@@ -97,15 +98,20 @@ def reproduce(
     )
     # One Ray connection serves every step (collection's chunks too), both sections.
     with ray_connection(address) if backend == "ray" else contextlib.nullcontext():
-        stats = runner.run(the_plan.steps())
+        stats = runner.run([s for s in the_plan.steps() if s not in the_plan.extra])
         results = collect_results(the_plan, runner.cache)
         files: dict[str, Path] = {"results": write_json(results, out / "results.json")}
         files.update(write_figures(the_plan, runner.cache, results, out))
         seconds = time.perf_counter() - started
+        # The generalisation table, timed apart: its own files (results.json holds the
+        # paper's only).
+        suite = runner.run(the_plan.extra)
+        files.update(publish(runner.cache, the_plan.extra[0], out))
+        stats.add(suite)
         budget = BUDGETS.get(profile.name) if beyond is True else beyond or None
         section: tuple[RunStats, list[tuple]] | None = None
         if budget is not None:
-            runner.tasks = {**TASKS, **BEYOND_TASKS, **(tasks or {})}
+            runner.tasks = {**TASKS, "suite": suite_task, **BEYOND_TASKS, **(tasks or {})}
             section = _beyond(profile, the_plan, budget, runner, out, files)
     run_info = {
         "ran": len(stats.ran),
@@ -120,7 +126,8 @@ def reproduce(
             "reused": len(section[0].reused),
             "seconds": section[0].seconds,
         }
-    files.update(write_report(results, run_info, out, section[1] if section else ()))
+    extra = [*report_blocks(out), *(section[1] if section else ())]
+    files.update(write_report(results, run_info, out, extra))
     timings = {
         "seconds": round(time.perf_counter() - started, 2),
         "steps_seconds": round(stats.seconds, 2),
@@ -130,8 +137,9 @@ def reproduce(
         "workers": workers,
         "backend": backend,
     }
+    timings["paper_seconds"] = round(seconds, 2)
+    timings["suite_seconds"] = round(suite.seconds, 2)
     if section is not None:
-        timings["paper_seconds"] = round(seconds, 2)
         timings["beyond_seconds"] = round(section[0].seconds, 2)
         timings["beyond_step_seconds_by_kind"] = section[0].seconds_by_kind()
     files["timings"] = out / "timings.json"

@@ -48,6 +48,8 @@ _CAPTIONS = {
     "good moves).",
     "beyond": "Self-training rounds: success, direction and collision avoidance on the "
     "validation world after each round.",
+    "suite": "Generalisation: success of each controller by world, realism and static (s) or "
+    "moving (m) obstacles.",
 }
 
 

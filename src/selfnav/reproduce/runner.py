@@ -292,6 +292,14 @@ class RunStats:
         steps = self.ran if which == "ran" else self.reused
         return sum(1 for s in steps if kind is None or s.kind == kind)
 
+    def add(self, other: RunStats) -> None:
+        """Count ``other``'s steps and time as this run's too (a section run apart)."""
+        self.ran += other.ran
+        self.reused += other.reused
+        self.repaired += other.repaired
+        self.seconds += other.seconds
+        self.step_seconds.update(other.step_seconds)
+
     def seconds_by_kind(self) -> dict[str, float]:
         out: dict[str, float] = {}
         for s in self.ran:
@@ -355,6 +363,9 @@ class Runner:
         self.echo = echo
         self.backend = backend
         self.address = address
+        # Steps this runner already verified or ran: a later run (a section run apart)
+        # that needs them as inputs neither checks nor logs them again.
+        self._settled: set[str] = set()
 
     def _record(self, what: str, step: Step, seconds: float = 0.0, note: str = "") -> None:
         stamp = datetime.now(timezone.utc).isoformat(timespec="seconds")
@@ -445,10 +456,13 @@ class Runner:
             order = _ordered(steps)
             todo = []
             for s in order:
+                if s.key in self._settled:
+                    continue
                 if self.cache.is_done(s):
                     problem = self.cache.problem(s)
                     if problem is None:
                         stats.reused.append(s)
+                        self._settled.add(s.key)
                         self._record("reused", s)
                         continue
                     self._record("repaired", s, note=f"failed verification, recomputing: {problem}")
@@ -477,6 +491,7 @@ class Runner:
 
     def _finish(self, step: Step, info: dict, stats: RunStats) -> None:
         stats.ran.append(step)
+        self._settled.add(step.key)
         stats.step_seconds[step.key] = float(info["seconds"])
         self._record("ran", step, float(info["seconds"]))
 

@@ -136,7 +136,9 @@ def _save_trained(config: dict[str, Any], data, moved: list[str], result, spec, 
         "counts": data.counts,
         "final_train_accuracy": t["final_train_accuracy"],
         "final_val_accuracy": t["final_val_accuracy"],
-        "train_seconds": t["seconds"],
+        # A batch's share per network (``seconds`` is the whole batch's there).
+        "train_seconds": t.get("seconds_per_network", t["seconds"]),
+        "trained_with": t.get("group_size", 1),
     }
 
 

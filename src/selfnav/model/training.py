@@ -14,8 +14,10 @@ accuracy is the share of images on which the decision rule's pick is safe and
 within ``tie_m`` of the best move's progress.
 
 Determinism: ``torch.manual_seed(seed)``, ``torch.use_deterministic_algorithms``
-and a fixed thread count; the same set, seed and threads give bit-identical
-weights. PyTorch is imported only when training runs.
+and a fixed thread count, and the CPU kernels pinned by :mod:`selfnav.model.kernels`;
+the same set, seed and threads give bit-identical weights, trained alone
+(:func:`train`) or with a sweep (:func:`train_group`). PyTorch is imported only
+when training runs.
 """
 
 from __future__ import annotations
@@ -329,14 +331,13 @@ def train_group(
             # Per-iteration figures stay tensors until the epoch ends: no conversion per batch.
             losses_seen, correct_seen = [], []
             for b in range(per_epoch):
-                outs, losses, correct = [], [], []
+                losses, correct = [], []
                 for m, perm in zip(members, perms, strict=True):
                     idx = perm[b * config.batch_size : (b + 1) * config.batch_size]
                     out = m.net.forward_centred(m.x_train[idx])
                     y = m.y_train[idx]
                     losses.append(objective.loss(out, y))
                     correct.append(objective.correct(out.detach(), y))
-                    outs.append(out)
                 total = torch.stack(losses)
                 opt.zero_grad(set_to_none=True)
                 total.sum().backward()

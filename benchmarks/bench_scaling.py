@@ -89,14 +89,16 @@ def run_measured(command: list[str]) -> tuple[float, float]:
     return seconds, peak
 
 
-def part_backends(profile: str, workers: list[int], backends: list[str], root: Path) -> list:
+def part_backends(
+    profile: str, workers: list[int], backends: list[str], extra: list[str], root: Path
+) -> list:
     selfnav = str(Path(sys.executable).with_name("selfnav"))
     rows = []
     for backend in backends:
         for k in workers:
             out = root / f"reproduce-{backend}-{k}"
             command = [selfnav, "reproduce", "--profile", profile, "--out", str(out)]
-            command += ["--workers", str(k), "--backend", backend, "--quiet"]
+            command += ["--workers", str(k), "--backend", backend, "--quiet", *extra]
             seconds, peak = run_measured(command)
             timings = json.loads((out / "timings.json").read_text())
             row = {
@@ -213,6 +215,9 @@ def main() -> None:
     parser.add_argument("--profile", default="quick", help="reproduce profile of part 1")
     parser.add_argument("--workers", default="1,2", help="worker counts of part 1")
     parser.add_argument("--backends", default="local,ray", help="backends of part 1")
+    parser.add_argument(
+        "--reproduce-args", default="", help="more options for part 1's reproduce, e.g. --no-beyond"
+    )
     parser.add_argument("--quick", action="store_true", help="fewer budgets in part 2")
     parser.add_argument("--json", type=Path, help="also write every figure here")
     args = parser.parse_args()

@@ -227,7 +227,8 @@ def main() -> None:
         root = Path(tmp)
         if args.part in ("backends", "both"):
             workers = [int(k) for k in args.workers.split(",")]
-            found["backends"] = part_backends(args.profile, workers, args.backends.split(","), root)
+            backends, extra = args.backends.split(","), args.reproduce_args.split()
+            found["backends"] = part_backends(args.profile, workers, backends, extra, root)
         if args.part in ("budgets", "both"):
             found["budgets"] = part_budgets(args.quick, root)
     print(f"load average at end: {os.getloadavg()}", flush=True)

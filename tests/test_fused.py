@@ -7,11 +7,11 @@ import pytest
 
 torch = pytest.importorskip("torch", reason="the torch reference needs the train extra")
 
+from calibrated_models import calibrated_model
+
 from selfnav import Simulator, World, scan_to_image
 from selfnav.controllers.cnn import CNNController
 from selfnav.model.spec import DecisionRule, ModelSpec
-from selfnav.model.store import save_model
-from selfnav.model.torch_net import SelfNavCNN
 
 KINDS = [(1, "softmax"), (2, "softmax"), (2, "multilabel")]
 
@@ -45,24 +45,15 @@ def scenes():
 
 @pytest.fixture(scope="module")
 def models(tmp_path_factory, scenes):
-    """Untrained networks whose input mean and batch norm come from the scenes' images, and
-    with perturbed weights, so they pick all three moves."""
+    """Untrained networks whose input mean and batch norm come from the scenes' images."""
     scans, bearings, _ = scenes
     out = {}
     for rows, heads in KINDS:
-        torch.manual_seed(rows)
-        spec = ModelSpec(rows=rows, heads=heads)
-        net = SelfNavCNN(spec)
-        x = torch.from_numpy(scan_to_image(scans, bearings, 0.0, rows=rows))
-        with torch.no_grad():
-            net.input_mean.copy_(x.float().mean(0))
-            for bn in (net.bn1, net.bn2, net.bn3):
-                bn.reset_running_stats()
-                bn.momentum = None
-            net.train()(x)
+        images = scan_to_image(scans, bearings, 0.0, rows=rows)
         rule = {"decision_rule": DecisionRule(safe_threshold=0.5).to_dict()}
         path = tmp_path_factory.mktemp(f"{heads}{rows}") / "m"
-        out[rows, heads] = save_model(path, spec, net.tensors(), rule)
+        spec = ModelSpec(rows=rows, heads=heads)
+        out[rows, heads] = calibrated_model(path, spec, images, rows, rule)
     return out
 
 

@@ -28,27 +28,19 @@ def worlds():
 def cnn(tmp_path_factory, worlds):
     """An untrained 2-row network with batch norm from real scans: it turns and collides."""
     torch = pytest.importorskip("torch", reason="building a network needs the train extra")
+    from calibrated_models import calibrated_model
+
     from selfnav import scan_to_image
     from selfnav.model.spec import ModelSpec
-    from selfnav.model.store import save_model
-    from selfnav.model.torch_net import SelfNavCNN
 
-    torch.manual_seed(3)
     torch.set_num_threads(1)  # a busy 2-core machine: threads only wait for each other
-    spec = ModelSpec(rows=2)
-    net = SelfNavCNN(spec)
     rng = np.random.default_rng(0)
     poses = rng.uniform([1, 1, -np.pi], [19, 99, np.pi], (400, 3))
     poses = poses[[worlds[0].is_free(p[:2]) for p in poses]]
     scans = Simulator(worlds[0]).scan_many(poses)
-    x = torch.from_numpy(scan_to_image(scans, (90 - np.degrees(poses[:, 2])) % 360, 0.0))
-    with torch.no_grad():
-        net.input_mean.copy_(x.float().mean(0))
-        for bn in (net.bn1, net.bn2, net.bn3):
-            bn.reset_running_stats()
-            bn.momentum = None
-        net.train()(x)
-    return str(save_model(tmp_path_factory.mktemp("cnn") / "m", spec, net.tensors()))
+    images = scan_to_image(scans, (90 - np.degrees(poses[:, 2])) % 360, 0.0)
+    path = tmp_path_factory.mktemp("cnn") / "m"
+    return str(calibrated_model(path, ModelSpec(rows=2), images, 3))
 
 
 def _same(a: Trajectory, b: Trajectory) -> None:

@@ -9,31 +9,22 @@ onnx = pytest.importorskip("onnx", reason="the onnx extra")
 pytest.importorskip("onnxruntime", reason="the deploy extra")
 torch = pytest.importorskip("torch", reason="the train extra")
 
+from calibrated_models import calibrated_model
 from onnx import TensorProto, helper
 
 from selfnav import Simulator, World, scan_to_image
 from selfnav.cli import main
 from selfnav.model.onnx import SPEC_KEY, OnnxNet
 from selfnav.model.spec import ModelError, ModelSpec
-from selfnav.model.store import load_model, save_model
+from selfnav.model.store import load_model
 from selfnav.model.torch_net import SelfNavCNN
 
 
 def _random_model(tmp_path, rows, images=None, seed=0):
     """An untrained network with real input mean and batch-norm statistics of ``images``."""
-    torch.manual_seed(seed)
-    spec = ModelSpec(rows=rows)
-    net = SelfNavCNN(spec)
     if images is None:
         images = np.random.default_rng(seed).integers(0, 256, (256, rows, 67), dtype=np.uint8)
-    x = torch.from_numpy(images)
-    with torch.no_grad():
-        net.input_mean.copy_(x.float().mean(0))
-        for bn in (net.bn1, net.bn2, net.bn3):
-            bn.reset_running_stats()
-            bn.momentum = None  # a plain average over what it sees
-        net.train()(x)
-    return save_model(tmp_path / f"model{rows}", spec, net.tensors())
+    return calibrated_model(tmp_path / f"model{rows}", ModelSpec(rows=rows), images, seed)
 
 
 @pytest.fixture(scope="module")

@@ -68,7 +68,7 @@ BatchTask = Callable[
     [list[dict[str, Any]], list[list[Path]], list[Path], dict[str, Any]], list[dict[str, Any]]
 ]
 #: A batch task and what decides which steps may share a batch: steps of the kind
-#: whose ``key(config)`` is equal (``None``: this step runs alone).
+#: whose ``key(config)`` and inputs are equal (``None``: this step runs alone).
 Batching = tuple[BatchTask, Callable[[dict[str, Any]], str | None]]
 #: Most steps in one batch (a training batch of 6 paper networks holds ~300 MB).
 BATCH_SIZE = 6
@@ -416,19 +416,20 @@ class Runner:
         return execute_batch, args
 
     def _units(self, steps: list[Step]) -> list[list[Step]]:
-        """Steps in runnable units: alone, or batched with steps of the same batch key.
+        """Steps in runnable units: alone, or batched with steps of the same kind, batch
+        key and inputs.
 
         A kind's batchable steps are split into ``workers`` batches or more (at
         most :data:`BATCH_SIZE` each), so that batching never idles a worker.
         """
         alone: list[list[Step]] = []
-        groups: dict[tuple[str, str], list[Step]] = {}
+        groups: dict[tuple[str, str, tuple[str, ...]], list[Step]] = {}
         for s in steps:
             key = self.batches[s.kind][1](s.config) if s.kind in self.batches else None
             if key is None:
                 alone.append([s])
             else:
-                groups.setdefault((s.kind, key), []).append(s)
+                groups.setdefault((s.kind, key, tuple(d.key for d in s.deps)), []).append(s)
         units: list[list[Step]] = []
         for members in groups.values():
             count = max(self.workers, math.ceil(len(members) / BATCH_SIZE))

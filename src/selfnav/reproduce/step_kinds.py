@@ -199,26 +199,20 @@ def train_batch_task(
     return [summaries[i] for i in range(len(configs))]
 
 
-def evaluate_task(config: dict[str, Any], inputs: list[Path], out: Path, context: dict) -> dict:
-    """One seed of the paper's protocol on one world; writes run.json and trajectory.npz."""
-    from selfnav.evaluation.protocol import UNSEEN_WORLD_SEED, run_one
+def _evaluated(config: dict[str, Any], inputs: list[Path]) -> tuple[str, World]:
+    """The controller (a trained network's folder for ``cnn``) and world of an evaluate step."""
+    from selfnav.evaluation.protocol import UNSEEN_WORLD_SEED
 
     controller = config["controller"]
     if controller == "cnn":
         (trained,) = inputs
         controller = str(trained / MODEL_DIR)
-    options = dict(config["options"])
     world_index = int(config.get("world", 0))
     world_seed = int(config["world_seed"]) if world_index == 0 else UNSEEN_WORLD_SEED + world_index
-    world = world_for(world_seed)
-    result = run_one(
-        controller,
-        options,
-        world,
-        int(config["seed"]),
-        int(config["decisions"]),
-        float(config.get("goal_bearing_deg", 0.0)),
-    )
+    return controller, world_for(world_seed)
+
+
+def _save_run(world: World, result, out: Path) -> dict:
     run = {"world_id": world.world_id, "seed": result.seed, **result.metrics.to_dict()}
     atomic.write_json(out / RUN_FILE, run, sort_keys=True)
     # The scans would make each run tens of MB; the path is what the figures need.
@@ -227,6 +221,62 @@ def evaluate_task(config: dict[str, Any], inputs: list[Path], out: Path, context
     return {"seconds_driving": round(result.seconds, 3)}
 
 
+def evaluate_task(config: dict[str, Any], inputs: list[Path], out: Path, context: dict) -> dict:
+    """One seed of the paper's protocol on one world; writes run.json and trajectory.npz."""
+    from selfnav.evaluation.protocol import run_one
+
+    controller, world = _evaluated(config, inputs)
+    result = run_one(
+        controller,
+        dict(config["options"]),
+        world,
+        int(config["seed"]),
+        int(config["decisions"]),
+        float(config.get("goal_bearing_deg", 0.0)),
+    )
+    return _save_run(world, result, out)
+
+
+def evaluate_batch_key(config: dict[str, Any]) -> str:
+    """Evaluate steps with equal keys (and inputs: the same network) run in lockstep:
+    the same controller, options, decisions and goal; seed and world may differ."""
+    return json.dumps(
+        {k: v for k, v in config.items() if k not in ("seed", "world")}, sort_keys=True
+    )
+
+
+def evaluate_batch_task(
+    configs: list[dict[str, Any]], inputs: list[list[Path]], outs: list[Path], context: dict
+) -> list[dict]:
+    """Several seeds and worlds of one controller driven together
+    (:func:`~selfnav.evaluation.protocol.run_together`: each run exactly as alone), each
+    saved as :func:`evaluate_task` saves it."""
+    from selfnav.evaluation.protocol import run_together
+
+    evaluated = [_evaluated(c, i) for c, i in zip(configs, inputs, strict=True)]
+    controller = evaluated[0][0]
+    if any(c != controller for c, _ in evaluated):
+        raise ValueError("an evaluate batch needs one controller")
+    worlds = list({w.world_id: w for _, w in evaluated}.values())
+    where = {w.world_id: k for k, w in enumerate(worlds)}
+    runs = [
+        (where[w.world_id], int(c["seed"])) for c, (_, w) in zip(configs, evaluated, strict=True)
+    ]
+    first = configs[0]
+    results = run_together(
+        controller,
+        dict(first["options"]),
+        worlds,
+        runs,
+        int(first["decisions"]),
+        float(first.get("goal_bearing_deg", 0.0)),
+    )
+    return [_save_run(w, r, out) for (_, w), r, out in zip(evaluated, results, outs, strict=True)]
+
+
 TASKS: dict[str, Task] = {"collect": collect_task, "train": train_task, "evaluate": evaluate_task}
 #: Kinds whose steps may run several in one process (see ``runner.Batching``).
-BATCHES: dict[str, Batching] = {"train": (train_batch_task, train_batch_key)}
+BATCHES: dict[str, Batching] = {
+    "train": (train_batch_task, train_batch_key),
+    "evaluate": (evaluate_batch_task, evaluate_batch_key),
+}

@@ -44,5 +44,9 @@ def test_training_writes_no_sb3_log_folder(tmp_path, monkeypatch):
     monkeypatch.setattr(tempfile, "tempdir", str(scratch))
     monkeypatch.delenv("SB3_LOGDIR", raising=False)
     meta = train_rl("dqn", 120, tmp_path / "dqn")
-    assert meta["steps_per_second"] > 0 and (tmp_path / "dqn" / "policy.zip").is_file()
-    assert list(scratch.iterdir()) == []  # SB3's default logger would make SB3-<date> here
+    assert (
+        meta["steps_per_second"] > 0
+        and meta["cpu_seconds"] > 0
+        and (tmp_path / "dqn" / "policy.zip").is_file()
+    )
+    assert not list(scratch.glob("SB3-*"))  # SB3's default logger would make SB3-<date> here

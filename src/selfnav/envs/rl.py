@@ -70,7 +70,7 @@ def train_rl(
 
     torch.set_num_threads(1)
     env = make_env(world_seed, seed)
-    started = time.perf_counter()
+    started, cpu = time.perf_counter(), time.process_time()
     # Rollouts and a replay buffer sized for a laptop: SB3's DQN default buffer (a
     # million observations) would take half a gigabyte.
     kwargs = {"n_steps": 512, "batch_size": 64} if algo == "ppo" else {"buffer_size": 50_000}
@@ -78,6 +78,7 @@ def train_rl(
     model.set_logger(_quiet_logger())
     model.learn(total_timesteps=int(steps))
     seconds = max(time.perf_counter() - started, 1e-9)
+    cpu_seconds = time.process_time() - cpu
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     model.save(str(out / "policy.zip"))
@@ -91,6 +92,8 @@ def train_rl(
         "reward": "progress (m along the goal) - 1 per collision + 10 at the goal end",
         "seconds": round(seconds, 2),
         "steps_per_second": round(steps / seconds, 1),
+        # On a shared machine wall time is mostly waiting; CPU time is the work done.
+        "cpu_seconds": round(cpu_seconds, 2),
     }
     atomic.write_json(out / "rl.json", meta)
     return meta

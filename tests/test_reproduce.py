@@ -360,3 +360,32 @@ def test_a_bad_setting_is_one_line_of_error(tmp_path, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert "--set expects FIELD=VALUE" in err and "Traceback" not in err
+
+
+def test_beyond_plans_never_train_on_an_evaluation_world():
+    from selfnav.reproduce.beyond_plan import BUDGETS, beyond_plan
+    from selfnav.selftrain.config import profile as selftrain_profile
+    from selfnav.sim.layouts import KINDS
+
+    assert set(BUDGETS) == {"quick", "paper"}  # the test suite's smoke profile has none
+    for name, budget in BUDGETS.items():
+        prof = get_profile(name)
+        bplan = beyond_plan(prof, plan(prof), budget, with_rl=True)
+        evaluated = {
+            (e.config["kind"], e.config["world_seed"]) for r in bplan.rows for e in r.evaluations
+        }
+        assert {k for k, _ in evaluated} == set(KINDS)
+        config = selftrain_profile(budget.selftrain, **budget.selftrain_overrides)
+        trained = {
+            config.world_of(k, w)
+            for k in range(config.rounds)
+            for w in range(config.worlds_per_round)
+        }
+        assert not trained & evaluated
+        assert {r.id for r in bplan.rows} >= {
+            "selftrain/shield",
+            "rl/ppo",
+            "rl/dqn",
+            "baseline/expert",
+        }
+        assert all(len(r.evaluations) == len(bplan.rows[0].evaluations) for r in bplan.rows)

@@ -123,6 +123,10 @@ def test_selftrain_cli_writes_a_loadable_exportable_model(tmp_path, capsys):
     for key in ("success_rate", "direction", "collision_avoidance", "spl"):
         assert key in first["evaluation"]
     assert first["curve"][0]["epoch"] == 1
+    best = report["final_round"]  # the model kept is the round best on the validation world
+    assert report["final"] == report["rounds"][best]["evaluation"]
+    chosen = out / "rounds" / f"round-{best:02d}" / "weights.safetensors"
+    assert (out / "weights.safetensors").read_bytes() == chosen.read_bytes()
     assert (out / "rounds.png").stat().st_size > 1000
     timings = json.loads((out / "timings.json").read_text())  # wall and CPU, per phase
     for phase in ("round 0 data", "round 1 training", "round 1 evaluation"):
@@ -166,3 +170,19 @@ def test_resume_with_another_config_and_bad_options_are_refused(tmp_path):
         _tiny(layouts=("mars",))
     with pytest.raises(ValueError, match="backend"):
         selftrain(tmp_path / "b", _tiny(), backend="slurm")
+
+
+def test_the_round_kept_is_the_best_on_the_validation_world():
+    from selfnav.selftrain.rounds import best_round
+
+    def r(success, avoidance, direction):
+        figures = {
+            "success_rate": success,
+            "collision_avoidance": avoidance,
+            "direction": direction,
+        }
+        return {"evaluation": {k: {"mean": v, "std": 0.0} for k, v in figures.items()}}
+
+    assert best_round([r(0.9, 0.99, 0.9), r(1.0, 1.0, 0.96), r(0.94, 0.9996, 0.963)]) == 1
+    assert best_round([r(1.0, 1.0, 0.95), r(1.0, 1.0, 0.95)]) == 1  # a tie: the later round
+    assert best_round([r(None, 1.0, 0.5), r(0.5, 0.9, 0.4)]) == 1  # no finished traverse: 0

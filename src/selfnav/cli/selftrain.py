@@ -82,5 +82,8 @@ def run(args: argparse.Namespace) -> int:
             f"{100 * e['direction']['mean']:.1f} %, collision avoidance "
             f"{100 * e['collision_avoidance']['mean']:.2f} %"
         )
-    print(f"wrote {args.out} (model), {args.out / 'selftrain.json'}, {png}")
+    print(
+        f"wrote {args.out} (model: round {report['final_round']}, the best on the validation "
+        f"world), {args.out / 'selftrain.json'}, {png}"
+    )
     return 0

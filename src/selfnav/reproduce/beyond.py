@@ -105,7 +105,7 @@ def beyond_results(
     rows = {r.id: _row(cache, r) for r in bplan.rows}
     groups = list(dict.fromkeys(g for g, _, _ in worlds(profile, bplan.budget)))
     report = json.loads((cache.path(bplan.selftrain) / "selftrain.json").read_text())
-    final = f"selftrain/round-{len(report['rounds']) - 1}"
+    final = f"selftrain/round-{report['final_round']}"
     return {
         "format": BEYOND_FORMAT,
         "budget": bplan.budget.to_dict(),

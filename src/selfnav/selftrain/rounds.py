@@ -13,7 +13,8 @@ starting from the previous round's weights, and scored on a validation world.
 
 Layout of ``OUT`` (also a model directory: the last round's network)::
 
-    OUT/model.json, weights.safetensors, curves.csv   the final network
+    OUT/model.json, weights.safetensors, curves.csv   the final network: the round
+                                                      best on the validation world
     OUT/selftrain.json                                per round: states, labels,
                                                       training curve, evaluation
     OUT/timings.json                                  wall times (not in selftrain.json,
@@ -240,6 +241,23 @@ def _score(model_dir: Path, config: SelfTrainConfig) -> dict[str, Any]:
     return out
 
 
+def best_round(rounds: list[dict[str, Any]]) -> int:
+    """The round whose network ``OUT`` keeps: the best on the validation world (success,
+    then collision avoidance, then direction; the later round on a tie). A round can
+    overfit what the previous network visited; the evaluation worlds are never looked at."""
+
+    def score(k: int) -> tuple[float, float, float, int]:
+        e = rounds[k]["evaluation"]
+        return (
+            e["success_rate"]["mean"] or 0.0,
+            e["collision_avoidance"]["mean"] or 0.0,
+            e["direction"]["mean"] or 0.0,
+            k,
+        )
+
+    return max(range(len(rounds)), key=score)
+
+
 def _check_or_write_config(out: Path, config: SelfTrainConfig, resume: bool) -> None:
     path = out / CONFIG_FILE
     wanted = json.dumps(config.to_dict(), sort_keys=True, indent=1)
@@ -375,13 +393,16 @@ def selftrain(
         rounds.append(summary)
         policy = str(round_dir)
     assert policy is not None
+    best = best_round(rounds)
+    chosen = out / "rounds" / f"round-{best:02d}"
     for name in _MODEL_FILES:
-        atomic.write_bytes(out / name, (Path(policy) / name).read_bytes())
+        atomic.write_bytes(out / name, (chosen / name).read_bytes())
     report = {
         "format": SELFTRAIN_FORMAT,
         "config": config.to_dict(),
         "rounds": rounds,
-        "final": rounds[-1]["evaluation"],
+        "final_round": best,
+        "final": rounds[best]["evaluation"],
     }
     atomic.write_json(out / REPORT_FILE, report)
     timings["total s (this invocation)"] = round(time.perf_counter() - started, 2)

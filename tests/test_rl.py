@@ -34,7 +34,9 @@ def test_bad_algo_is_refused(tmp_path):
         train_rl("a2c", 10, tmp_path)
 
 
-def test_training_writes_no_sb3_log_folder(tmp_path, monkeypatch):
+@pytest.mark.parametrize("algo", ["ppo", "dqn"])
+def test_training_writes_no_sb3_log_folder(tmp_path, monkeypatch, algo):
+    # Also the fast counterpart of the slow end-to-end test above.
     import tempfile
 
     from selfnav.envs.rl import train_rl
@@ -43,10 +45,10 @@ def test_training_writes_no_sb3_log_folder(tmp_path, monkeypatch):
     scratch.mkdir()
     monkeypatch.setattr(tempfile, "tempdir", str(scratch))
     monkeypatch.delenv("SB3_LOGDIR", raising=False)
-    meta = train_rl("dqn", 120, tmp_path / "dqn")
+    meta = train_rl(algo, 120, tmp_path / algo)
     assert (
         meta["steps_per_second"] > 0
         and meta["cpu_seconds"] > 0
-        and (tmp_path / "dqn" / "policy.zip").is_file()
+        and (tmp_path / algo / "policy.zip").is_file()
     )
     assert not list(scratch.glob("SB3-*"))  # SB3's default logger would make SB3-<date> here

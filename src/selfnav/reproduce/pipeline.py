@@ -105,7 +105,7 @@ def reproduce(
         seconds = time.perf_counter() - started
         # The generalisation table, timed apart: its own files (results.json holds the
         # paper's only).
-        suite = runner.run(the_plan.extra)
+        suite = runner.run(the_plan.extra, settled=[*stats.ran, *stats.reused])
         files.update(publish(runner.cache, the_plan.extra[0], out))
         stats.add(suite)
         budget = BUDGETS.get(profile.name) if beyond is True else beyond or None

@@ -363,9 +363,6 @@ class Runner:
         self.echo = echo
         self.backend = backend
         self.address = address
-        # Steps this runner already verified or ran: a later run (a section run apart)
-        # that needs them as inputs neither checks nor logs them again.
-        self._settled: set[str] = set()
 
     def _record(self, what: str, step: Step, seconds: float = 0.0, note: str = "") -> None:
         stamp = datetime.now(timezone.utc).isoformat(timespec="seconds")
@@ -449,21 +446,25 @@ class Runner:
                 ) from None
             yield
 
-    def run(self, steps: Iterable[Step]) -> RunStats:
-        """Make sure every step (and what it depends on) is in the cache."""
+    def run(self, steps: Iterable[Step], settled: Iterable[Step] = ()) -> RunStats:
+        """Make sure every step (and what it depends on) is in the cache.
+
+        ``settled``: steps the caller's previous run just verified or ran (the inputs of
+        a section run apart), taken as done without checking or logging them again.
+        """
+        known = {s.key for s in settled}
         started = time.perf_counter()
         stats = RunStats()
         with self._locked():
             order = _ordered(steps)
             todo = []
             for s in order:
-                if s.key in self._settled:
+                if s.key in known:
                     continue
                 if self.cache.is_done(s):
                     problem = self.cache.problem(s)
                     if problem is None:
                         stats.reused.append(s)
-                        self._settled.add(s.key)
                         self._record("reused", s)
                         continue
                     self._record("repaired", s, note=f"failed verification, recomputing: {problem}")
@@ -492,7 +493,6 @@ class Runner:
 
     def _finish(self, step: Step, info: dict, stats: RunStats) -> None:
         stats.ran.append(step)
-        self._settled.add(step.key)
         stats.step_seconds[step.key] = float(info["seconds"])
         self._record("ran", step, float(info["seconds"]))
 

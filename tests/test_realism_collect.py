@@ -10,10 +10,12 @@ import numpy as np
 import pyarrow as pa
 import pytest
 
-from selfnav import Pose, Simulator
+from selfnav import Pose, Simulator, World
 from selfnav.cli import main
 from selfnav.collection import CollectConfig, collect
 from selfnav.data import records
+from selfnav.sim.actuation import CLEAR_MARGIN_M, actuated_move, move_arc
+from selfnav.sim.compiled import Arena
 from selfnav.sim.lidar import Lidar
 from selfnav.sim.realism import LidarRealism, MotionRealism, Realism
 from selfnav.sim.skew import deskew, skewed_scans
@@ -161,6 +163,37 @@ def test_latency_carries_the_previous_command_into_the_next_move(empty_world):
     assert turned_real == pytest.approx(0.8 * turned_ideal)
     with pytest.raises(ValueError, match=r"MotionRealism\.latency_ms"):
         MotionRealism(latency_ms=-1.0)
+
+
+def test_a_latency_move_proven_clear_ends_where_sweeping_both_pieces_ends():
+    # actuated_move skips sweeping the first piece (and the second's start clearance)
+    # when the start's clearance proves them; every move must end as two sweeps end
+    # (bit for bit inside the walkers: collections' records are unchanged).
+    world = World.generate(seed=0)
+    arena = Arena.build(world)
+    a, o = arena, (arena.polygons, arena.centres, arena.radii)
+    motion = MotionRealism(latency_ms=400.0).kernel_array(a.period_s)
+    rng = np.random.default_rng(5)
+    starts = rng.uniform((0.0, 0.0, -math.pi), (world.width, world.length, math.pi), (3000, 3))
+    clear = world.clearance(starts[:, :2])
+    starts = starts[clear > a.bumper[1]]
+    skipped = swept = 0
+    for x, y, yaw in starts:
+        previous = a.moves[rng.integers(3)].copy()
+        d = rng.integers(3)
+        got = actuated_move(x, y, yaw, previous, *a.moves[d], motion, rng, a.bumper, *o)
+        f = motion[2]
+        hit, px, py, pyaw, _ = move_arc(x, y, yaw, *(previous * f), a.bumper, *o)
+        want = (True, px, py, pyaw, *previous)
+        if not hit:
+            hit, px, py, pyaw, _ = move_arc(px, py, pyaw, *(a.moves[d] * (1 - f)), a.bumper, *o)
+            want = (hit, px, py, pyaw, *a.moves[d])
+        # The same contact; poses as compiled apart from Python's calls (to an ulp).
+        assert got[0] == want[0]
+        assert np.allclose(got[1:], want[1:], rtol=0.0, atol=1e-12)
+        near = world.clearance(np.array([[x, y]]))[0] - previous[0] * f - a.bumper[1]
+        skipped, swept = skipped + (near > CLEAR_MARGIN_M), swept + (near <= CLEAR_MARGIN_M)
+    assert skipped > 100 and swept > 10  # both ways were driven
 
 
 def test_evaluate_and_the_env_take_deskew(tmp_path):

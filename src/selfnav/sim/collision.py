@@ -135,6 +135,15 @@ def first_contact(
     """
     if clearance(x, y, polygons, centres, radii) <= radius:
         return 0.0
+    return path_contact(x, y, yaw, linear_m, angular_rad, radius, polygons, centres, radii)
+
+
+@njit(cache=True)
+def path_contact(
+    x, y, yaw, linear_m, angular_rad, radius, polygons, centres, radii
+):  # pragma: no cover - compiled
+    """:func:`first_contact` for a bumper known to start clear: the start's clearance
+    is not computed again (a latency move's second arc starts where the first ended)."""
     if linear_m <= 0.0:  # turning on the spot sweeps nothing with a centred circle
         return _INF
     c, s = math.cos(yaw), math.sin(yaw)

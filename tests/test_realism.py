@@ -10,6 +10,8 @@ import pytest
 
 from selfnav import Pose, Simulator, World
 from selfnav.cli import main
+from selfnav.sim import layouts
+from selfnav.sim.nearest import grid_clearance
 from selfnav.sim.realism import (
     PROFILES,
     CompassRealism,
@@ -118,6 +120,18 @@ def test_compass_bias_noise_and_disturbance_near_obstacles(world):
         if clearance < 0.5:
             near.append(abs(e))
     assert max(near) > 4.0
+
+
+@pytest.mark.parametrize("kind", ["arena", "office", "forest"])
+def test_grid_clearance_is_the_world_clearance_bit_for_bit(kind):
+    # The compass disturbance's clearances come from the grid index: the same numbers.
+    world = layouts.generate(kind, seed=2)
+    rng = np.random.default_rng(1)
+    points = rng.uniform((-5.0, -5.0), (world.width + 5.0, world.length + 5.0), (4000, 2))
+    points = np.vstack([points, world.obstacles.polygons[:, 0] + 1e-3, [[1e3, -1e3]]])
+    exact = world.clearance(points)
+    assert np.array_equal(grid_clearance(world.obstacles, points), exact)
+    assert (exact == 0).any() and (exact > 1.0).any()  # inside boxes and far from them
 
 
 def test_wheel_slip_spreads_where_a_move_ends(empty_world):

@@ -33,6 +33,7 @@ from selfnav.frames import yaw_to_bearing_deg
 from selfnav.sim.compiled import Arena
 from selfnav.sim.kinematics import RobotConfig
 from selfnav.sim.lidar import Lidar
+from selfnav.sim.nearest import grid_clearance
 from selfnav.sim.real_lidar import RealLidar
 from selfnav.sim.realism import Realism, compass_errors_deg
 from selfnav.sim.world import World
@@ -86,7 +87,7 @@ def records_table(
         raise CollectionError(f"chunk {chunk}: more than {EPISODE_STRIDE} runs; use smaller chunks")
     bearings = yaw_to_bearing_deg(raw.poses[:, 2]) if n else np.empty(0)
     if noisy is not None and realism.compass.active and n:
-        clearance = world.clearance(raw.poses[:, :2])
+        clearance = grid_clearance(world.obstacles, raw.poses[:, :2])
         errors = compass_errors_deg(realism.compass, raw.poses[:, :2], clearance, noisy[1])
         bearings = (bearings + errors) % 360.0
     return records.decision_table(

@@ -107,7 +107,8 @@ def test_published_twists_are_integrated_exactly_and_sensors_match_the_pose(
         for decision in (Decision.LEFT, Decision.STRAIGHT, Decision.RIGHT):
             v, w = robot.velocity(decision)
             held = driver.hold(v, w, robot.decision_period_s)
-            assert abs(held - robot.decision_period_s) < 0.1  # the probe kept time roughly
+            # a loaded machine may hold it longer; the arc is judged by what was held
+            assert held >= robot.decision_period_s - 0.01
             expected = advance(expected, Move(v * held, w * held))
             x, y, yaw = driver.settled_pose()
             assert math.dist((x, y), (expected.x, expected.y)) <= 1e-4, decision

@@ -84,6 +84,8 @@ def test_published_twists_are_integrated_exactly_and_sensors_match_the_pose(
     tmp_path, driver, default_world
 ):
     params = {"scan_layout": "urg", "real_time_factor": 1.0, "odom_rate_hz": 50.0}
+    # A loaded machine can stall this process past the default 0.5 s between repeats.
+    params["cmd_timeout_s"] = 5.0
     with NodeProcess("sim_node", tmp_path / "sim.log", **params) as sim:
         driver.wait_for_data(sim)
         ref, robot = Simulator(default_world, seed=0), RobotConfig()

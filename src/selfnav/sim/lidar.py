@@ -78,7 +78,7 @@ class LidarConfig:
         return self.angle_min + np.arange(self.beams, dtype=np.float64) * self.angle_increment
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _cast_run(lo, hi, ax, ay, ex, ey, cos_b, sin_b, angle_min, inc, skip, out):  # pragma: no cover
     """Intersect beams whose angles lie in [lo, hi] with the edge a + u e (robot frame).
 
@@ -89,18 +89,17 @@ def _cast_run(lo, hi, ax, ay, ex, ey, cos_b, sin_b, angle_min, inc, skip, out): 
     i0 = max(0, int(math.floor((lo - angle_min) / inc)))
     i1 = min(n - 1, int(math.ceil((hi - angle_min) / inc)))
     for i in range(i0, i1 + 1):
-        if out[i] < skip:
+        r = out[i]
+        if r < skip:
             continue
         dx, dy = cos_b[i], sin_b[i]
         denom = dx * ey - dy * ex
-        if abs(denom) < 1e-15:
-            continue
+        # Both quotients, then one select: no branch waits on a division (a near-zero
+        # denom gives inf or NaN, which the mask drops; hence the numpy error model).
         t = (ax * ey - ay * ex) / denom
-        if not 0.0 < t < out[i]:  # u is needed only for a nearer hit
-            continue
         u = (ax * dy - ay * dx) / denom
-        if -1e-12 <= u <= 1.0 + 1e-12:
-            out[i] = t
+        hit = (abs(denom) >= 1e-15) & (t > 0.0) & (t < r) & (u >= -1e-12) & (u <= 1.0 + 1e-12)
+        out[i] = t if hit else r
 
 
 @njit(cache=True)
@@ -275,16 +274,17 @@ def cast_scan(
 
 @njit(cache=True)
 def grid_candidates(
-    x, y, yaw, rear, reach, centres, radii, meta, start, items, spans
+    x, y, yaw, rear, reach, centres, radii, meta, start, items, firsts
 ):  # pragma: no cover - compiled
-    """Polygons whose bounding circle comes within ``reach`` of (x, y), nearest first.
+    """Polygons whose bounding circle comes within ``reach`` of (x, y), near ones first.
 
     Only the grid cells within ``reach`` are visited (any polygon a beam meets within
     range has a point within range, so its bounding box, and so one of its cells,
     lies in the query square). With ``rear`` > 0, a polygon whose bounding circle lies
     wholly within the wedge of half-angle ``rear`` behind the robot (heading ``yaw``),
     where no beam looks, is left out: two dot products instead of its cone's angles.
-    Returns the polygon indices, sorted by the near side of their bounding circles.
+    Returns the polygon indices, roughly nearest first (by the near side of their
+    bounding circles).
     """
     cyaw, syaw = math.cos(yaw), math.sin(yaw)
     # Inward normals of the rear wedge's sides (robot frame): (-sin r, -+cos r).
@@ -307,7 +307,8 @@ def grid_candidates(
             for q in range(start[c], start[c + 1]):
                 k = items[q]
                 # Once per polygon: in the first cell where its span meets the query's.
-                if i != max(spans[k, 0], qi0) or j != max(spans[k, 1], qj0):
+                first = firsts[q]
+                if not ((first & 1 or i == qi0) and (first & 2 or j == qj0)):
                     continue
                 dx, dy = centres[k, 0] - x, centres[k, 1] - y
                 far = reach + radii[k]
@@ -323,15 +324,20 @@ def grid_candidates(
                 cand[m] = k
                 near[m] = math.sqrt(dd) - radii[k]
                 m += 1
-    # Insertion sort: for a scan's few dozen candidates it beats argsort's overhead.
-    for a in range(1, m):
-        key, k = near[a], cand[a]
-        b = a - 1
-        while b >= 0 and near[b] > key:
-            near[b + 1], cand[b + 1] = near[b], cand[b]
-            b -= 1
-        near[b + 1], cand[b + 1] = key, k
-    return cand[:m]
+    # Near first, by a counting sort on quarter-metre bins: the culls need only a
+    # rough order (the ranges do not depend on it), and this is linear in the count.
+    bins = int(4.0 * (reach + 1.0)) + 2
+    count = np.zeros(bins + 1, dtype=np.int64)
+    for a in range(m):
+        count[min(bins - 1, max(0, int(4.0 * (near[a] + 1.0)))) + 1] += 1
+    for b in range(bins):
+        count[b + 1] += count[b]
+    order = np.empty(m, dtype=np.int64)
+    for a in range(m):
+        b = min(bins - 1, max(0, int(4.0 * (near[a] + 1.0))))
+        order[count[b]] = cand[a]
+        count[b] += 1
+    return order
 
 
 @njit(cache=True)
@@ -397,7 +403,7 @@ def cast_scan_grid(
     meta,
     start,
     items,
-    spans,
+    firsts,
     out,
 ):  # pragma: no cover - compiled
     """:func:`cast_scan` for many obstacles: the same ranges, bit for bit, much sooner.
@@ -414,7 +420,7 @@ def cast_scan_grid(
         out[i] = math.inf
     half_fov = -angle_min + inc
     rear = math.pi - half_fov if half_fov > 0.5 * math.pi else 0.0  # a convex wedge only
-    cand = grid_candidates(x, y, yaw, rear, max_range, centres, radii, meta, start, items, spans)
+    cand = grid_candidates(x, y, yaw, rear, max_range, centres, radii, meta, start, items, firsts)
     cast_candidates(
         x,
         y,
@@ -450,7 +456,7 @@ def cast_scans(
     meta,
     start,
     items,
-    spans,
+    firsts,
     out,
 ):  # pragma: no cover - compiled
     """:func:`cast_scan_grid` for every row of poses (n, 3) into out (n, beams)."""
@@ -471,7 +477,7 @@ def cast_scans(
             meta,
             start,
             items,
-            spans,
+            firsts,
             out[i],
         )
 
@@ -501,7 +507,7 @@ class Lidar:
             o.grid.meta,
             o.grid.start,
             o.grid.items,
-            o.grid.spans,
+            o.grid.firsts,
         )
 
     def scan(

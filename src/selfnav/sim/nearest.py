@@ -27,7 +27,7 @@ FIRST_REACH_M = 1.0
 
 @njit(cache=True)
 def _grid_clearance(
-    points, polygons, centres, radii, meta, start, items, spans, first_reach
+    points, polygons, centres, radii, meta, start, items, firsts, first_reach
 ):  # pragma: no cover - compiled
     out = np.empty(points.shape[0])
     for i in range(points.shape[0]):
@@ -35,7 +35,7 @@ def _grid_clearance(
         reach = first_reach
         while True:
             cand = grid_candidates(
-                px, py, 0.0, 0.0, reach, centres, radii, meta, start, items, spans
+                px, py, 0.0, 0.0, reach, centres, radii, meta, start, items, firsts
             )
             best = math.inf
             for k in cand:
@@ -63,6 +63,6 @@ def grid_clearance(obstacles: Obstacles, points: NDArray[np.float64]) -> NDArray
         g.meta,
         g.start,
         g.items,
-        g.spans,
+        g.firsts,
         FIRST_REACH_M,
     )

@@ -86,19 +86,22 @@ class ObstacleGrid:
     covers, so its cost grows with the obstacles near the robot, not with all of a
     building's thousands. A polygon spanning several cells is listed in each; a
     query handles it once, in the first cell where its span and the query's meet
-    (no marks, no allocation).
+    (no marks, no allocation): the cell in the polygon's first column or the
+    query's, and in its first row or the query's, which ``firsts`` tells beside
+    each listing without a look-up of the polygon.
 
     Attributes:
         meta: ``[x0, y0, cell_m, columns, rows]``.
         start: (cells + 1,) offsets into ``items``, cell ``c = row * columns + column``.
         items: polygon indices, cell by cell.
-        spans: (n, 4) ``[i0, j0, i1, j1]``: the cells (inclusive) each polygon covers.
+        firsts: per entry of ``items``, bit 0: the cell is in its polygon's first
+            column; bit 1: in its first row.
     """
 
     meta: NDArray[np.float64]
     start: NDArray[np.int64]
     items: NDArray[np.int64]
-    spans: NDArray[np.int64]
+    firsts: NDArray[np.uint8]
 
     @classmethod
     def build(cls, polygons: NDArray[np.float64], cell_m: float = GRID_CELL_M) -> ObstacleGrid:
@@ -111,13 +114,15 @@ class ObstacleGrid:
         spans[:, 1] = np.clip((lo[:, 1] - y0) // cell_m, 0, rows - 1)
         spans[:, 2] = np.clip((hi[:, 0] - x0) // cell_m, 0, cols - 1)
         spans[:, 3] = np.clip((hi[:, 1] - y0) // cell_m, 0, rows - 1)
-        cells: list[list[int]] = [[] for _ in range(rows * cols)]
+        cells: list[list[tuple[int, int]]] = [[] for _ in range(rows * cols)]
         for k, (i0, j0, i1, j1) in enumerate(spans.tolist()):
             for j in range(j0, j1 + 1):
                 for i in range(i0, i1 + 1):
-                    cells[j * cols + i].append(k)
+                    cells[j * cols + i].append((k, (i == i0) | (j == j0) << 1))
         start = np.zeros(rows * cols + 1, dtype=np.int64)
         start[1:] = np.cumsum([len(c) for c in cells])
-        items = np.fromiter((k for c in cells for k in c), dtype=np.int64, count=int(start[-1]))
+        count = int(start[-1])
+        items = np.fromiter((k for c in cells for k, _ in c), dtype=np.int64, count=count)
+        firsts = np.fromiter((f for c in cells for _, f in c), dtype=np.uint8, count=count)
         meta = np.array([x0, y0, cell_m, cols, rows], dtype=np.float64)
-        return cls(meta, start, items, spans)
+        return cls(meta, start, items, firsts)

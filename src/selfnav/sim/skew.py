@@ -62,7 +62,7 @@ def _cast_skewed(
     meta,
     start,
     items,
-    spans,
+    firsts,
     out,
 ):  # pragma: no cover - compiled
     """Skewed scans of the rows whose ``velocity`` is not zero (the others are left).
@@ -77,7 +77,7 @@ def _cast_skewed(
             continue
         x, y, yaw = poses[i, 0], poses[i, 1], poses[i, 2]
         reach = max_range + abs(linear) * abs(fractions[0]) + 1e-9
-        cand = grid_candidates(x, y, yaw, 0.0, reach, centres, radii, meta, start, items, spans)
+        cand = grid_candidates(x, y, yaw, 0.0, reach, centres, radii, meta, start, items, firsts)
         for g in range(bounds.shape[0] - 1):
             a, b = bounds[g], bounds[g + 1]
             sub = out[i, a:b]
@@ -144,7 +144,7 @@ def skewed_scans(
         o.grid.meta,
         o.grid.start,
         o.grid.items,
-        o.grid.spans,
+        o.grid.firsts,
         out,
     )
     return out

@@ -167,20 +167,29 @@ class _Objective:
         return (safe & good).sum()
 
 
+#: How a training step computes its gradients: ``handwritten`` (compiled loops for this
+#: network, :mod:`selfnav.model.handwritten`) or ``autograd`` (the module through torch).
+ENGINES = ("handwritten", "autograd")
+DEFAULT_ENGINE = "handwritten"
+
+
 def train(
     data: TrainingSet | LabelledSet,
     spec: ModelSpec,
     config: TrainConfig | None = None,
     progress: bool = False,
     init: dict[str, np.ndarray] | None = None,
+    engine: str = DEFAULT_ENGINE,
 ) -> TrainResult:
     """Train a fresh network on ``data``; returns weights, per-iteration curves and a summary.
 
     ``data`` is a :class:`TrainingSet` for the paper's softmax head, a
     :class:`LabelledSet` for a multi-label one (``spec.heads``). ``init``: start
     from these tensors (a model's, input mean included) instead of fresh weights.
+    ``engine``: one of :data:`ENGINES`; each is deterministic, but they round
+    differently, so they give different weights for one seed.
     """
-    return train_group([data], spec, [config or TrainConfig()], progress, [init])[0]
+    return train_group([data], spec, [config or TrainConfig()], progress, [init], engine)[0]
 
 
 @dataclass
@@ -290,6 +299,7 @@ def train_group(
     configs: list[TrainConfig],
     progress: bool = False,
     inits: list[dict[str, np.ndarray] | None] | None = None,
+    engine: str = DEFAULT_ENGINE,
 ) -> list[TrainResult]:
     """Train one network per set side by side in one process (a sweep), one result each.
 
@@ -297,11 +307,13 @@ def train_group(
     seed) and ``inits[i]``, and the split, initial weights, shuffles and kernels
     it would get alone: the networks step in lockstep, one backward pass and one
     optimizer step for all of them, but no operation mixes two networks, so each
-    ends with the weights :func:`train` gives it, bit for bit.
+    ends with the weights :func:`train` gives it (with the same ``engine``), bit for bit.
     """
     import torch
     from tqdm.auto import tqdm
 
+    if engine not in ENGINES:
+        raise ValueError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
     _check_group(datas, configs, inits)
     config = configs[0]
     size = len(datas)
@@ -311,8 +323,9 @@ def train_group(
             _member(d, spec, c, objective, init)
             for d, c, init in zip(datas, configs, inits or [None] * size, strict=True)
         ]
+        steps = [_forward_backward(m.net, engine) for m in members]
         params = [p for m in members for p in m.net.parameters()]
-        opt = _optimizer(params, config)
+        opt = _optimizer(params, config, [s.step for s in steps if isinstance(s, _HandwrittenStep)])
         n_train, n_val = len(members[0].y_train), len(members[0].y_val)
         per_epoch = n_train // config.batch_size
         curves: list[list[dict[str, float | int | None]]] = [[] for _ in members]
@@ -331,24 +344,27 @@ def train_group(
             # Per-iteration figures stay tensors until the epoch ends: no conversion per batch.
             losses_seen, correct_seen = [], []
             for b in range(per_epoch):
-                losses, correct = [], []
-                for m, perm in zip(members, perms, strict=True):
+                losses, correct, outs = [], [], []
+                for m, perm, step in zip(members, perms, steps, strict=True):
                     idx = perm[b * config.batch_size : (b + 1) * config.batch_size]
-                    out = m.net.forward_centred(m.x_train[idx])
+                    out = step.forward(m.x_train[idx])
                     y = m.y_train[idx]
                     losses.append(objective.loss(out, y))
                     correct.append(objective.correct(out.detach(), y))
+                    outs.append(out)
                 total = torch.stack(losses)
                 opt.zero_grad(set_to_none=True)
                 total.sum().backward()
+                for step, out in zip(steps, outs, strict=True):
+                    step.backward(out)
                 opt.step()
                 losses_seen.append(total.detach())
                 correct_seen.append(torch.stack(correct))
                 bar.update(1)
             _record_epoch(curves, epoch, losses_seen, correct_seen, config, configs)
             if n_val:
-                for curve, m in zip(curves, members, strict=True):
-                    val_loss, val_acc = _evaluate(m.net, m.x_val, m.y_val, objective)
+                for curve, m, step in zip(curves, members, steps, strict=True):
+                    val_loss, val_acc = _evaluate(m.net, step, m.x_val, m.y_val, objective)
                     curve[-1]["val_loss"], curve[-1]["val_accuracy"] = val_loss, val_acc
                 bar.set_postfix(epoch=epoch, val_acc=f"{curves[0][-1]['val_accuracy']:.3f}")
         bar.close()
@@ -358,6 +374,46 @@ def train_group(
         TrainResult(t, c, _summary(cfg, c, n_train, n_val, per_epoch, elapsed, size))
         for t, c, cfg in zip(tensors, curves, configs, strict=True)
     ]
+
+
+class _AutogradStep:
+    """The module's own forward pass; ``loss.backward()`` already set the gradients."""
+
+    #: Images a validation forward pass takes at once.
+    eval_batch = 8192
+
+    def __init__(self, net) -> None:
+        self.forward = self.evaluate = net.forward_centred
+
+    def backward(self, out) -> None:
+        pass
+
+
+class _HandwrittenStep:
+    """:class:`~selfnav.model.handwritten.HandwrittenStep` behind a leaf tensor of logits:
+    autograd takes the loss back to the logits, the compiled loops the rest of the way."""
+
+    def __init__(self, net) -> None:
+        from selfnav.model.handwritten import HandwrittenStep
+
+        self.step = HandwrittenStep(net)
+
+    #: Images a validation forward pass takes at once: its maps stay in cache.
+    eval_batch = 512
+
+    def forward(self, centred):
+        return self.step.forward(centred).requires_grad_()
+
+    def evaluate(self, centred):
+        return self.step.forward(centred, training=False)
+
+    def backward(self, out) -> None:
+        self.step.backward(out.grad)
+
+
+def _forward_backward(net, engine: str):
+    """The step of one network for ``engine``: ``forward(centred)`` and ``backward(logits)``."""
+    return _HandwrittenStep(net) if engine == "handwritten" else _AutogradStep(net)
 
 
 def _record_epoch(
@@ -395,10 +451,18 @@ def _record_epoch(
             )
 
 
-def _optimizer(params: list, config: TrainConfig):
-    """One optimizer over every network's parameters: its updates are per element."""
+def _optimizer(params: list, config: TrainConfig, handwritten: list | None = None):
+    """One optimizer over every network's parameters: its updates are per element.
+
+    ``handwritten``: the hand-written steps of every network, whose flat buffers SGD
+    then updates in one compiled loop each (:class:`~selfnav.model.handwritten.FlatSGD`).
+    """
     import torch
 
+    if handwritten and config.optimizer == "sgdm":
+        from selfnav.model.handwritten import FlatSGD
+
+        return FlatSGD(handwritten, config.learning_rate, config.momentum, config.weight_decay)
     if config.optimizer == "adam":
         return torch.optim.Adam(params, lr=config.learning_rate, weight_decay=config.weight_decay)
     return torch.optim.SGD(
@@ -439,14 +503,16 @@ def _summary(
     return summary
 
 
-def _evaluate(net, x, y, objective: _Objective, batch: int = 8192) -> tuple[float, float]:
+def _evaluate(net, step, x, y, objective: _Objective) -> tuple[float, float]:
+    """Validation loss and accuracy, in evaluation mode, by the step's own forward pass."""
     import torch
 
     net.eval()
     total_loss, correct = 0.0, 0
+    batch = step.eval_batch
     with torch.no_grad():
         for i in range(0, len(y), batch):
-            out = net.forward_centred(x[i : i + batch])
+            out = step.evaluate(x[i : i + batch])
             total_loss += float(objective.loss(out, y[i : i + batch])) * len(out)
             correct += int(objective.correct(out, y[i : i + batch]))
     net.train()

@@ -2,12 +2,14 @@
 
 Trains ``--networks`` paper-profile networks (60,000 2x67 images, batch 128,
 one torch thread) on sets of real scans, first one by one with
-:func:`selfnav.model.training.train` (the baseline, in the same process), then
-together with :func:`selfnav.model.training.train_group` in groups of each
-``--group`` size, alternating per repeat so that load changes hit both. Prints
-the median CPU and wall seconds per network and epoch, the amortised cost of a
-20-epoch paper network, and whether the batched weights equal the alone ones
-bit for bit (they must: see :func:`selfnav.model.training.train_group`).
+:func:`selfnav.model.training.train` by the ``autograd`` engine (the baseline,
+main's path, in the same process), then one by one by the ``handwritten`` engine,
+then together with :func:`selfnav.model.training.train_group` (handwritten) in
+groups of each ``--group`` size, alternating per repeat so that load changes hit
+all. Prints the median CPU and wall seconds per network and epoch, the amortised
+cost of a 20-epoch paper network, whether the batched weights equal the alone
+ones bit for bit (they must: see :func:`selfnav.model.training.train_group`), and
+how far the two engines' validation accuracies lie apart.
 
 Run::
 
@@ -53,11 +55,13 @@ def main() -> None:
     sets = [realistic_set(world, args.images, rows=2, seed=s) for s in range(args.networks)]
     spec = ModelSpec(rows=2)
     configs = [profile("paper", epochs=args.epochs, seed=s) for s in range(args.networks)]
-    times: dict[str, list[tuple[float, float]]] = {"alone": []}
+    times: dict[str, list[tuple[float, float]]] = {"autograd alone": [], "alone": []}
     times.update({f"group of {g}": [] for g in args.group})
     identical = True
     pairs = list(zip(sets, configs, strict=True))
     for _ in range(args.repeats):
+        cpu, wall, base = timed(lambda: [train(d, spec, c, engine="autograd") for d, c in pairs])
+        times["autograd alone"].append((cpu, wall))
         cpu, wall, alone = timed(lambda: [train(d, spec, c) for d, c in pairs])
         times["alone"].append((cpu, wall))
         for g in args.group:
@@ -80,16 +84,21 @@ def main() -> None:
         f"{args.networks} networks x {args.images} images x {args.epochs} epochs, "
         f"medians of {args.repeats}; per network and epoch, and x{PAPER_EPOCHS} epochs:"
     )
-    base = statistics.median(c for c, _ in times["alone"])
+    base = statistics.median(c for c, _ in times["autograd alone"])
     for name, runs in times.items():
         cpu = statistics.median(c for c, _ in runs) / units
         wall = statistics.median(w for _, w in runs) / units
         print(
-            f"  {name:<12} {cpu:6.2f} s CPU {wall:6.2f} s wall per epoch; "
+            f"  {name:<15} {cpu:6.2f} s CPU {wall:6.2f} s wall per epoch; "
             f"paper network {PAPER_EPOCHS * cpu:6.1f} s CPU ({PAPER_EPOCHS * wall:6.1f} s wall)"
             f"  x{base / units / cpu:4.2f}"
         )
     print(f"batched weights bit-identical to alone: {identical}")
+    gaps = [
+        abs(a.summary["final_val_accuracy"] - b.summary["final_val_accuracy"])
+        for a, b in zip(alone, base, strict=True)
+    ]
+    print(f"validation accuracy, handwritten against autograd: at most {max(gaps):.4f} apart")
     print(f"load average after: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
 
 

@@ -35,16 +35,16 @@ from selfnav.model.spec import BN_EPS
 
 
 @njit(cache=True, nogil=True)
-def _lane_sum(part):  # pragma: no cover - compiled
-    """The sum of ``part`` (destroyed) in a fixed order: halves folded onto halves."""
-    h = part.shape[0]
+def _lane_sum(part, row):  # pragma: no cover - compiled
+    """The sum of ``part[row]`` (destroyed) in a fixed order: halves folded onto halves."""
+    h = part.shape[1]
     while h > 8 and h % 2 == 0:
         h //= 2
         for j in range(h):
-            part[j] += part[j + h]
+            part[row, j] += part[row, j + h]
     s = np.float32(0.0)
     for j in range(h):
-        s += part[j]
+        s += part[row, j]
     return s
 
 
@@ -83,17 +83,22 @@ def _conv_forward(x, w, b, y):  # pragma: no cover - compiled
 
 @njit(cache=True, nogil=True)
 def _conv_weight_grad(x, dy, dw, db, part):  # pragma: no cover - compiled
-    """Gradients of the kernel dw (kh, 3, cin, cout) and bias db from dy (rows, width, cout, n)."""
+    """Gradients of the kernel dw (kh, 3, cin, cout) and bias db from dy (rows, width, cout, n).
+
+    ``part`` (2, n) is work space: two output channels' sums per image, which share
+    each load of the input.
+    """
     rows, width, cin, n = x.shape
     kh = dw.shape[0]
     cout = dy.shape[2]
     ph = kh // 2
-    for o in range(cout):  # outermost: one output channel's gradient stays in cache
+    for o in range(0, cout, 2):  # outermost: the output channels' gradients stay in cache
         for dr in range(kh):
             for dc in range(3):
                 for c in range(cin):
                     for j in range(n):
-                        part[j] = 0.0
+                        part[0, j] = 0.0
+                        part[1, j] = 0.0
                     for r in range(rows):
                         rr = r + dr - ph
                         if rr < 0 or rr >= rows:
@@ -103,16 +108,19 @@ def _conv_weight_grad(x, dy, dw, db, part):  # pragma: no cover - compiled
                             if cc < 0 or cc >= width:
                                 continue
                             for j in range(n):
-                                part[j] += x[rr, cc, c, j] * dy[r, col, o, j]
-                    dw[dr, dc, c, o] = _lane_sum(part)
+                                v = x[rr, cc, c, j]
+                                part[0, j] += v * dy[r, col, o, j]
+                                part[1, j] += v * dy[r, col, o + 1, j]
+                    dw[dr, dc, c, o] = _lane_sum(part, 0)
+                    dw[dr, dc, c, o + 1] = _lane_sum(part, 1)
     for o in range(cout):
         for j in range(n):
-            part[j] = 0.0
+            part[0, j] = 0.0
         for r in range(rows):
             for col in range(width):
                 for j in range(n):
-                    part[j] += dy[r, col, o, j]
-        db[o] = _lane_sum(part)
+                    part[0, j] += dy[r, col, o, j]
+        db[o] = _lane_sum(part, 0)
 
 
 @njit(cache=True, nogil=True)
@@ -150,10 +158,10 @@ def _bn_pool_relu(
 ):  # pragma: no cover - compiled
     """Batch norm of y (rows, width, c, n) per channel, max pool, ReLU: into out.
 
-    The pooling window is what fits out's shape (2x2, 1x2, or 1x1: none), flooring
+    The pooling window is what fits out's shape (2x2, 1x2 or 1x1: none), flooring
     as the module does; ``index`` gets each window's argmax as ``u * columns + v``
     (the first of equal values), ``xhat`` the normalised values, ``stats`` the
-    batch's [mean, biased variance, 1 / std] per channel; ``part`` is work space (n,).
+    batch's [mean, biased variance, 1 / std] per channel; ``part`` is work space (2, n).
     In training the batch's statistics normalise, and the running mean and variance
     move towards its mean and unbiased variance by ``momentum``, as torch's batch
     norm does; otherwise the running ones normalise.
@@ -166,20 +174,20 @@ def _bn_pool_relu(
     for k in range(c):
         if training:
             for j in range(n):
-                part[j] = 0.0
+                part[0, j] = 0.0
             for r in range(rows):
                 for col in range(width):
                     for j in range(n):
-                        part[j] += y[r, col, k, j]
-            mean = _lane_sum(part) / count
+                        part[0, j] += y[r, col, k, j]
+            mean = _lane_sum(part, 0) / count
             for j in range(n):
-                part[j] = 0.0
+                part[0, j] = 0.0
             for r in range(rows):
                 for col in range(width):
                     for j in range(n):
                         d = y[r, col, k, j] - mean
-                        part[j] += d * d
-            var = _lane_sum(part) / count
+                        part[0, j] += d * d
+            var = _lane_sum(part, 0) / count
             keep = np.float32(1.0 - momentum)
             step = np.float32(momentum)
             running_mean[k] = keep * running_mean[k] + step * mean
@@ -198,27 +206,61 @@ def _bn_pool_relu(
                     xhat[r, col, k, j] = (y[r, col, k, j] - mean) * rstd
         for a in range(ro):
             for b in range(wo):
-                for j in range(n):
-                    out[a, b, k, j] = -np.inf
-                    index[a, b, k, j] = 0
-                for u in range(pr):
-                    for v in range(pc):
-                        t = np.int32(u * pc + v)
-                        r, col = a * pr + u, b * pc + v
-                        for j in range(n):  # branch-free, so that it vectorises
-                            h = (y[r, col, k, j] - mean) * rstd
-                            xhat[r, col, k, j] = h
-                            z = h * g + bt
-                            take = z > out[a, b, k, j]
-                            out[a, b, k, j] = z if take else out[a, b, k, j]
-                            index[a, b, k, j] = t if take else index[a, b, k, j]
-                for j in range(n):
-                    out[a, b, k, j] = max(out[a, b, k, j], np.float32(0.0))
+                _pool_window(y, xhat, out, index, k, a, b, pr, pc, mean, rstd, g, bt)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _pool_window(
+    y, xhat, out, index, k, a, b, pr, pc, mean, rstd, g, bt
+):  # pragma: no cover - compiled
+    """One pooling window of channel k for every image: normalise, keep the first maximum
+    of the affine values (at or below zero: ReLU's zero), in one pass per window shape."""
+    n = y.shape[3]
+    r0, c0 = a * pr, b * pc
+    zero = np.float32(0.0)
+    if pr * pc == 1:
+        for j in range(n):
+            h = (y[r0, c0, k, j] - mean) * rstd
+            xhat[r0, c0, k, j] = h
+            out[a, b, k, j] = max(h * g + bt, zero)
+            index[a, b, k, j] = 0
+    elif pr == 1:
+        for j in range(n):
+            h0 = (y[r0, c0, k, j] - mean) * rstd
+            h1 = (y[r0, c0 + 1, k, j] - mean) * rstd
+            xhat[r0, c0, k, j] = h0
+            xhat[r0, c0 + 1, k, j] = h1
+            z0, z1 = h0 * g + bt, h1 * g + bt
+            take = z1 > z0
+            out[a, b, k, j] = max(z1 if take else z0, zero)
+            index[a, b, k, j] = 1 if take else 0
+    else:
+        for j in range(n):
+            h0 = (y[r0, c0, k, j] - mean) * rstd
+            h1 = (y[r0, c0 + 1, k, j] - mean) * rstd
+            h2 = (y[r0 + 1, c0, k, j] - mean) * rstd
+            h3 = (y[r0 + 1, c0 + 1, k, j] - mean) * rstd
+            xhat[r0, c0, k, j] = h0
+            xhat[r0, c0 + 1, k, j] = h1
+            xhat[r0 + 1, c0, k, j] = h2
+            xhat[r0 + 1, c0 + 1, k, j] = h3
+            z0, z1, z2, z3 = h0 * g + bt, h1 * g + bt, h2 * g + bt, h3 * g + bt
+            t1 = z1 > z0
+            best = z1 if t1 else z0
+            which = 1 if t1 else 0
+            t2 = z2 > best
+            best = z2 if t2 else best
+            which = 2 if t2 else which
+            t3 = z3 > best
+            best = z3 if t3 else best
+            which = 3 if t3 else which
+            out[a, b, k, j] = max(best, zero)
+            index[a, b, k, j] = which
 
 
 @njit(cache=True, nogil=True)
 def _bn_pool_relu_grad(
-    grad, out, index, xhat, rstd, gamma, dy, dgamma, dbeta, sb, sg
+    grad, out, index, xhat, rstd, gamma, dy, dgamma, dbeta, part
 ):  # pragma: no cover - compiled
     """Backward of :func:`_bn_pool_relu`: from grad (of out) to dy (of the conv's output)."""
     rows, width, c, n = xhat.shape
@@ -242,16 +284,16 @@ def _bn_pool_relu_grad(
                             live = (out[a, b, k, j] > zero) & (index[a, b, k, j] == t)
                             dy[r, col, k, j] = grad[a, b, k, j] if live else zero
         for j in range(n):
-            sb[j] = 0.0
-            sg[j] = 0.0
+            part[0, j] = 0.0
+            part[1, j] = 0.0
         for r in range(rows):
             for col in range(width):
                 for j in range(n):
                     d = dy[r, col, k, j]
-                    sb[j] += d
-                    sg[j] += d * xhat[r, col, k, j]
-        db = _lane_sum(sb)
-        dg = _lane_sum(sg)
+                    part[0, j] += d
+                    part[1, j] += d * xhat[r, col, k, j]
+        db = _lane_sum(part, 0)
+        dg = _lane_sum(part, 1)
         dbeta[k] = db
         dgamma[k] = dg
         mb = db / count
@@ -286,16 +328,16 @@ def _fc_grad(a, w, g, dw, db, da, part):  # pragma: no cover - compiled
     outs = w.shape[0]
     for k in range(outs):
         for j in range(n):
-            part[j] = g[k, j]
-        db[k] = _lane_sum(part)
+            part[0, j] = g[k, j]
+        db[k] = _lane_sum(part, 0)
     for col in range(width):
         for ch in range(c):
             for j in range(n):
                 da[0, col, ch, j] = 0.0
             for k in range(outs):
                 for j in range(n):
-                    part[j] = a[0, col, ch, j] * g[k, j]
-                dw[k, ch * width + col] = _lane_sum(part)
+                    part[0, j] = a[0, col, ch, j] * g[k, j]
+                dw[k, ch * width + col] = _lane_sum(part, 0)
                 wv = w[k, ch * width + col]
                 for j in range(n):
                     da[0, col, ch, j] += wv * g[k, j]
@@ -406,7 +448,7 @@ class HandwrittenStep:
             _bn_pool_relu(
                 m["y"], _array(bn.weight), _array(bn.bias), bn.running_mean.numpy(),
                 bn.running_var.numpy(), bn.momentum, training, m["xhat"], m["stats"],
-                m["out"], m["index"], m["part"][0],
+                m["out"], m["index"], m["part"],
             )  # fmt: skip
             if training:
                 bn.num_batches_tracked.add_(1)
@@ -425,7 +467,7 @@ class HandwrittenStep:
         grad = head["input_grad"]
         _fc_grad(
             maps[-2]["out"], _array(fc.weight), head["grad"], self._grad(fc.weight),
-            self._grad(fc.bias), grad, maps[0]["part"][0],
+            self._grad(fc.bias), grad, maps[0]["part"],
         )  # fmt: skip
         for i in range(len(self.layers) - 1, -1, -1):
             conv, bn, _, _ = self.layers[i]
@@ -433,10 +475,10 @@ class HandwrittenStep:
             dy = m["y"]  # the conv output is not needed any more: its gradient goes there
             _bn_pool_relu_grad(
                 grad, m["out"], m["index"], m["xhat"], m["stats"][2], _array(bn.weight), dy,
-                self._grad(bn.weight), self._grad(bn.bias), m["part"][0], m["part"][1],
+                self._grad(bn.weight), self._grad(bn.bias), m["part"],
             )  # fmt: skip
             kernel_grad = m["kernel_grad"]
-            _conv_weight_grad(m["x"], dy, kernel_grad, self._grad(conv.bias), m["part"][0])
+            _conv_weight_grad(m["x"], dy, kernel_grad, self._grad(conv.bias), m["part"])
             np.copyto(self._grad(conv.weight), kernel_grad.transpose(3, 2, 0, 1))
             if i > 0:
                 _conv_input_grad(dy, _kernel(conv), m["dx"])

@@ -170,7 +170,10 @@ class _Objective:
 #: How a training step computes its gradients: ``handwritten`` (compiled loops for this
 #: network, :mod:`selfnav.model.handwritten`) or ``autograd`` (the module through torch).
 ENGINES = ("handwritten", "autograd")
-DEFAULT_ENGINE = "handwritten"
+#: ``autograd`` keeps every network, and so ``reproduce``'s results, bit for bit what
+#: they were; ``handwritten`` trains the same networks up to rounding, 1.5x faster
+#: (BENCHMARKS.md), and gives other last bits, which SGD carries on.
+DEFAULT_ENGINE = "autograd"
 
 
 def train(

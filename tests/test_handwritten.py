@@ -1,0 +1,163 @@
+"""The hand-written training step (issue 13): autograd's function and gradients, deterministic."""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch", reason="training needs the train extra")
+
+from synthetic_records import make_records
+
+from selfnav.data.training_sets import build_training_set
+from selfnav.model import ModelSpec
+from selfnav.model.handwritten import HandwrittenStep
+from selfnav.model.torch_net import SelfNavCNN
+from selfnav.model.training import TrainConfig, train, train_group
+
+TINY = TrainConfig(learning_rate=1e-2, epochs=2, batch_size=32, seed=0)
+
+
+def _pair(spec: ModelSpec, seed: int = 0):
+    torch.manual_seed(seed)
+    net = SelfNavCNN(spec)
+    with torch.no_grad():  # batch norm away from its initial 1 and 0, so that it counts
+        for bn in (net.bn1, net.bn2, net.bn3):
+            bn.weight.uniform_(0.5, 1.5)
+            bn.bias.uniform_(-0.5, 0.5)
+    return net, copy.deepcopy(net)
+
+
+def _loss(spec: ModelSpec, out, n: int):
+    g = torch.Generator().manual_seed(3)
+    if spec.heads == "softmax":
+        return torch.nn.functional.cross_entropy(out, torch.randint(0, 3, (n,), generator=g))
+    return (out * torch.randn(n, spec.outputs, generator=g)).sum()
+
+
+@pytest.mark.parametrize(
+    "spec", [ModelSpec(rows=1), ModelSpec(rows=2), ModelSpec(rows=2, heads="multilabel")]
+)
+def test_the_step_gives_autograds_logits_gradients_and_statistics(spec):
+    reference, net = _pair(spec)
+    n = 40
+    centred = torch.randn(n, spec.rows, spec.width, generator=torch.Generator().manual_seed(1))
+    centred = 60 * centred
+    reference.train()
+    expected = reference.forward_centred(centred)
+    _loss(spec, expected, n).backward()
+
+    step = HandwrittenStep(net)
+    out = step.forward(centred).requires_grad_()
+    _loss(spec, out, n).backward()
+    step.backward(out.grad)
+
+    assert torch.allclose(out, expected, rtol=1e-4, atol=1e-4)
+    for (name, p), q in zip(reference.named_parameters(), net.parameters(), strict=True):
+        scale = float(p.grad.abs().max())
+        if name.startswith("conv") and name.endswith("bias"):
+            # Batch norm cancels a conv bias: its gradient is rounding noise in both.
+            assert float(q.grad.abs().max()) < 1e-5 * max(1.0, scale) + 1e-6
+            continue
+        assert torch.allclose(q.grad, p.grad, rtol=1e-3, atol=1e-4 * scale), name
+    for name, buffer in reference.named_buffers():
+        assert torch.allclose(net.get_buffer(name).float(), buffer.float(), rtol=1e-4), name
+
+
+@pytest.mark.parametrize("rows", [1, 2])
+def test_the_evaluation_pass_is_the_modules(rows):
+    spec = ModelSpec(rows=rows)
+    reference, net = _pair(spec, seed=2)
+    with torch.no_grad():
+        for bn in (reference.bn1, reference.bn2, reference.bn3):
+            bn.running_mean.uniform_(-2, 2)
+            bn.running_var.uniform_(0.5, 3)
+    net.load_state_dict(reference.state_dict())
+    centred = 60 * torch.randn(33, rows, spec.width, generator=torch.Generator().manual_seed(4))
+    with torch.no_grad():
+        expected = reference.eval().forward_centred(centred)
+    got = HandwrittenStep(net).forward(centred, training=False)
+    assert torch.allclose(got, expected, rtol=1e-4, atol=1e-4)
+    assert all(torch.equal(a, b) for a, b in zip(net.buffers(), reference.buffers(), strict=True))
+
+
+@pytest.fixture(scope="module")
+def data():
+    return build_training_set(make_records(120, seed=11), rows=2, per_decision=160, seed=1)
+
+
+def _digest(tensors: dict[str, np.ndarray]) -> str:
+    h = hashlib.sha256()
+    for name in sorted(tensors):
+        h.update(name.encode() + np.ascontiguousarray(tensors[name]).tobytes())
+    return h.hexdigest()
+
+
+def test_both_engines_train_the_same_network_up_to_rounding(data):
+    spec = ModelSpec(rows=2)
+    hand = train(data, spec, TINY, engine="handwritten")
+    auto = train(data, spec, TINY, engine="autograd")
+    assert hand.summary["iterations"] == auto.summary["iterations"]
+    for name, value in auto.tensors.items():
+        scale = float(np.abs(value).max())
+        if name.startswith("conv") and name.endswith("bias"):  # rounding noise in both
+            assert scale < 1e-6 and float(np.abs(hand.tensors[name]).max()) < 1e-6
+            continue
+        assert np.allclose(hand.tensors[name], value, rtol=1e-2, atol=1e-2 * scale), name
+    assert abs(hand.summary["final_val_accuracy"] - auto.summary["final_val_accuracy"]) <= 0.02
+
+
+def test_the_handwritten_engine_gives_the_same_weights_in_a_fresh_process(data):
+    here = _digest(train(data, ModelSpec(rows=2), TINY, engine="handwritten").tensors)
+    code = f"""
+import hashlib, sys
+import numpy as np
+sys.path.insert(0, {str(Path(__file__).parent)!r})
+from synthetic_records import make_records
+from selfnav.data.training_sets import build_training_set
+from selfnav.model import ModelSpec
+from selfnav.model.training import TrainConfig, train, train_group
+data = build_training_set(make_records(120, seed=11), rows=2, per_decision=160, seed=1)
+config = TrainConfig(**{TINY.__dict__!r})
+tensors = train(data, ModelSpec(rows=2), config, engine="handwritten").tensors
+h = hashlib.sha256()
+for name in sorted(tensors):
+    h.update(name.encode() + np.ascontiguousarray(tensors[name]).tobytes())
+print(h.hexdigest())
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == here
+
+
+@pytest.mark.parametrize("rows", [1, 2])
+def test_a_handwritten_group_trains_each_network_as_alone_bit_for_bit(rows):
+    records = make_records(120, seed=11)
+    datas = [build_training_set(records, rows=rows, per_decision=160, seed=s) for s in (1, 2)]
+    configs = [TrainConfig(learning_rate=1e-2, epochs=2, batch_size=32, seed=s) for s in (0, 4)]
+    spec = ModelSpec(rows=rows)
+    grouped = train_group(datas, spec, configs, engine="handwritten")
+    for data, config, got in zip(datas, configs, grouped, strict=True):
+        alone = train(data, spec, config, engine="handwritten")
+        assert all(np.array_equal(alone.tensors[k], got.tensors[k]) for k in alone.tensors)
+        assert alone.curves == got.curves
+
+
+def test_adam_trains_by_the_handwritten_engine_too(data):
+    config = TrainConfig(learning_rate=1e-3, epochs=1, batch_size=32, optimizer="adam")
+    hand = train(data, ModelSpec(rows=2), config, engine="handwritten")
+    auto = train(data, ModelSpec(rows=2), config, engine="autograd")
+    assert abs(hand.summary["final_val_accuracy"] - auto.summary["final_val_accuracy"]) <= 0.02
+    assert not np.array_equal(
+        hand.tensors["fc.weight"], SelfNavCNN(ModelSpec(rows=2)).tensors()["fc.weight"]
+    )
+
+
+def test_an_unknown_engine_is_refused(data):
+    with pytest.raises(ValueError, match="engine must be one of handwritten, autograd"):
+        train(data, ModelSpec(rows=2), TINY, engine="jax")

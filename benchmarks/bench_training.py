@@ -31,6 +31,8 @@ from selfnav.model import ModelSpec
 from selfnav.model.training import profile, train, train_group
 
 PAPER_EPOCHS = 20
+#: The engine timed alone and batched; the baseline is always ``autograd`` alone.
+ENGINE = "handwritten"
 
 
 def timed(fn) -> tuple[float, float, object]:
@@ -60,16 +62,18 @@ def main() -> None:
     identical = True
     pairs = list(zip(sets, configs, strict=True))
     for _ in range(args.repeats):
-        cpu, wall, base = timed(lambda: [train(d, spec, c, engine="autograd") for d, c in pairs])
+        cpu, wall, autograd = timed(
+            lambda: [train(d, spec, c, engine="autograd") for d, c in pairs]
+        )
         times["autograd alone"].append((cpu, wall))
-        cpu, wall, alone = timed(lambda: [train(d, spec, c) for d, c in pairs])
+        cpu, wall, alone = timed(lambda: [train(d, spec, c, engine=ENGINE) for d, c in pairs])
         times["alone"].append((cpu, wall))
         for g in args.group:
 
             def sweep(g=g):
                 out = []
                 for i in range(0, args.networks, g):
-                    out += train_group(sets[i : i + g], spec, configs[i : i + g])
+                    out += train_group(sets[i : i + g], spec, configs[i : i + g], engine=ENGINE)
                 return out
 
             cpu, wall, grouped = timed(sweep)
@@ -96,7 +100,7 @@ def main() -> None:
     print(f"batched weights bit-identical to alone: {identical}")
     gaps = [
         abs(a.summary["final_val_accuracy"] - b.summary["final_val_accuracy"])
-        for a, b in zip(alone, base, strict=True)
+        for a, b in zip(alone, autograd, strict=True)
     ]
     print(f"validation accuracy, handwritten against autograd: at most {max(gaps):.4f} apart")
     print(f"load average after: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")

@@ -1,24 +1,28 @@
 """A hand-written forward and backward pass of :class:`~selfnav.model.torch_net.SelfNavCNN`
-for training: the same function and gradients as autograd's, in a few compiled loops.
+for training (``engine="handwritten"`` of :mod:`selfnav.model.training`): the same
+function and gradients as autograd's, in a few compiled loops.
 
 Autograd runs this network as some forty small kernels a step, each with its own
-dispatch, layout conversions and a full 3x3 convolution where a two-row or a 1x3
-one does, and MKL's products on these skinny shapes (9 or 24 inputs, 8 or 16
-outputs) run at a few GFLOP/s. Here each layer is one numba loop over the
-mini-batch on channels-last maps ``(n, rows, width, channels)``: a convolution
-skips the taps that meet its zero padding and keeps its innermost loop over the
-output (or, backwards, input) channels, which the compiler vectorises; batch norm
-is two passes for the statistics and its backward pass the closed form; max pooling
-keeps each window's argmax. Pooling comes before ReLU, as in the module (the same
-values and gradients); the conv biases stay parameters (batch norm cancels them in
-training, so their gradient is zero but for rounding).
+dispatch and layout conversions, a full 3x3 convolution where a two-row or a 1x3
+one does, and matrix products on skinny shapes (9 or 24 inputs, 8 or 16 outputs)
+that run at a few GFLOP/s. Here each layer is one numba loop over *batch-last* maps,
+``(rows, width, channels, n)``: every innermost loop runs over the n images of the
+mini-batch, elementwise, so it vectorises without reordering any sum; a
+convolution skips the taps that meet its zero padding; batch norm, max pooling and
+ReLU are one pass each way (two more for the batch statistics), the pooling
+windows' argmax kept for the backward pass. Pooling comes before ReLU, as in the
+module (the same values and gradients); the conv biases stay parameters (batch
+norm cancels them in training, so their gradient is zero but for rounding).
+:class:`FlatSGD` is torch's SGD with momentum over one flat buffer a network.
 
-Determinism: every sum runs in an order fixed by these loops, in float32 with the
-long reductions (batch-norm statistics, weight gradients) in float64, compiled
-without ``fastmath``, so neither fused multiply-adds nor reassociation come in:
-the same weights on any x86-64 CPU, whatever its vector width, and for any thread
-count (the loops run on one). They differ from autograd's in the last bits (other
-summation orders), and through SGD beyond them.
+Determinism: every sum runs in an order these loops fix (a sum over the images is
+per image lane first, then the lanes folded in halves), in float32, compiled without
+``fastmath``, so neither fused multiply-adds nor reassociation come in: the same
+values on any x86-64 CPU whatever its vector width, on one thread. The loss and its
+gradient with respect to the logits stay torch's (pinned by
+:mod:`selfnav.model.kernels`). The results differ from autograd's in the last bits
+(other summation orders), and through SGD beyond them: a network trained this way
+is the same network up to rounding, not bit for bit.
 """
 
 from __future__ import annotations

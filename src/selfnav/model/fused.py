@@ -36,11 +36,12 @@ def _views(w, s, ints):  # pragma: no cover - compiled
     """Views of the packed weights and buffers, made once a call (a view made inside a
     loop costs reference counting at every iteration).
 
-    ``ints`` = [rows, width, taps, c1, c2, c3, w1, w2, outputs, take1...]; ``w`` holds
-    k1 (taps, c1), b1 (rows*width, c1), k2 (3*c1, c2), b2, k3 (3*c2, c3), b3,
-    fc (w2*c3, outputs) and its bias, row-major; ``s`` the pixels (``flat``: slot 0
-    the padding, then the image row-major), the channels-last feature maps a1, m1, a2,
-    m2, a3, the logits and 12 values of work space.
+    ``ints`` = [rows, width, taps, c1, c2, c3, w1, w2, outputs, take1...] with ``take1``
+    tap-major (taps, rows*width); ``w`` holds k1 (taps, c1), b1 (c1, rows*width), k2
+    (3*c1, c2), b2, k3 (3*c2, c3), b3, fc (w2*c3, outputs) and its bias, row-major;
+    ``s`` the pixels (``flat``: slot 0 the padding, then the image row-major), the
+    first layer's patches (taps, rows*width), the channels-first maps a1, m1, a2, the
+    channels-last maps m2, a3, the logits and 12 values of work space.
     """
     rows, width, taps, c1, c2, c3, w1, w2, outs = (
         ints[0], ints[1], ints[2], ints[3], ints[4], ints[5], ints[6], ints[7], ints[8]
@@ -55,7 +56,7 @@ def _views(w, s, ints):  # pragma: no cover - compiled
     e6 = e5 + w2 * c3 * outs
     weights = (
         w[:e0].reshape((taps, c1)),
-        w[e0:e1].reshape((n1, c1)),
+        w[e0:e1].reshape((c1, n1)),
         w[e1:e2].reshape((3 * c1, c2)),
         w[e2:e3],
         w[e3:e4].reshape((3 * c2, c3)),
@@ -64,61 +65,90 @@ def _views(w, s, ints):  # pragma: no cover - compiled
         w[e6 : e6 + outs],
     )
     f0 = 1 + n1
-    f1 = f0 + n1 * c1
+    fp = f0 + taps * n1
+    f1 = fp + n1 * c1
     f2 = f1 + w1 * c1
     f3 = f2 + w1 * c2
     f4 = f3 + w2 * c2
     f5 = f4 + w2 * c3
     maps = (
         s[:f0],
-        s[f0:f1].reshape((n1, c1)),
-        s[f1:f2].reshape((w1, c1)),
-        s[f2:f3].reshape((w1, c2)),
+        s[fp:f1].reshape((c1, n1)),
+        s[f1:f2].reshape((c1, w1)),
+        s[f2:f3].reshape((c2, w1)),
         s[f3:f4].reshape((w2, c2)),
         s[f4:f5].reshape((w2, c3)),
         s[f5 : f5 + outs],
         s[f5 + outs : f5 + outs + 12],
+        s[f0:fp].reshape((taps, n1)),
     )
-    return weights, maps, ints[9 : 9 + n1 * taps]
+    return weights, maps, ints[9 : 9 + n1 * taps].reshape((taps, n1))
 
 
-def scratch_size(rows: int, width: int, c1: int, c2: int, c3: int, outputs: int) -> int:
+def scratch_size(
+    rows: int, width: int, taps: int, c1: int, c2: int, c3: int, outputs: int
+) -> int:
     """Values in the buffer :func:`_views` lays out for a network of this shape."""
     w1 = width // 2
     w2 = w1 // 2
-    return 1 + rows * width * (1 + c1) + w1 * (c1 + c2) + w2 * (c2 + c3) + outputs + 12
+    n1 = rows * width
+    return 1 + n1 * (1 + taps + c1) + w1 * (c1 + c2) + w2 * (c2 + c3) + outputs + 12
 
 
 @njit(cache=True, nogil=True)
 def _logits(w, s, ints):  # pragma: no cover - compiled
-    """The network's logits (into its slot of ``s``) for the pixels in ``s``'s ``flat``."""
+    """The network's logits (into its slot of ``s``) for the pixels in ``s``'s ``flat``.
+
+    Each sum runs in the order of :class:`NumpyCNN`'s products (the bias, then the
+    kernel's rows in order), whatever the loop order: the first two layers loop over
+    positions innermost (long loops over channels-first maps vectorise; loops over a
+    handful of channels pay their set-up at every position), the third over channels.
+    """
     weights, maps, take1 = _views(w, s, ints)
     k1, b1, k2, b2, k3, b3, fc, fcb = weights
     flat, a1, m1, a2, m2, a3, out = maps[0], maps[1], maps[2], maps[3], maps[4], maps[5], maps[6]
+    patches = maps[8]
     rows, width = ints[0], ints[1]
     # Layer 1: im2col by the precomputed patch table (slot 0 of ``flat`` is the padding).
     flat[0] = 0.0
     taps, c1 = k1.shape
-    for p in range(rows * width):
+    n1 = rows * width
+    for t in range(taps):
+        for p in range(n1):
+            patches[t, p] = flat[take1[t, p]]
+    for o in range(c1):
+        for p in range(n1):
+            a1[o, p] = b1[o, p]
+    for t in range(taps):
         for o in range(c1):
-            a1[p, o] = b1[p, o]
-        for t in range(taps):
-            v = flat[take1[p * taps + t]]
-            if v != 0.0:
-                for o in range(c1):
-                    a1[p, o] += v * k1[t, o]
+            k = k1[t, o]
+            for p in range(n1):
+                a1[o, p] += patches[t, p] * k
     # Max pool over the rows (2x2 on a 2-row map, 1x2 on one row), then ReLU.
-    for j in range(m1.shape[0]):
-        for o in range(c1):
-            best = max(a1[2 * j, o], a1[2 * j + 1, o])
+    w1 = m1.shape[1]
+    for o in range(c1):
+        for j in range(w1):
+            best = max(a1[o, 2 * j], a1[o, 2 * j + 1])
             if rows == 2:
-                best = max(best, a1[width + 2 * j, o])
-                best = max(best, a1[width + 2 * j + 1, o])
-            m1[j, o] = max(best, 0.0)
-    _conv1x3(m1, k2, b2, a2)
+                best = max(best, a1[o, width + 2 * j])
+                best = max(best, a1[o, width + 2 * j + 1])
+            m1[o, j] = max(best, 0.0)
+    # Layer 2, channels-first: one long loop over positions per kernel entry.
+    c2 = a2.shape[0]
+    for o in range(c2):
+        for j in range(w1):
+            a2[o, j] = b2[o]
+    for t in range(3):
+        lo, hi = max(0, 1 - t), min(w1, w1 + 1 - t)
+        for i in range(c1):
+            row = t * c1 + i
+            for o in range(c2):
+                k = k2[row, o]
+                for j in range(lo, hi):
+                    a2[o, j] += m1[i, j + t - 1] * k
     for j in range(m2.shape[0]):
-        for o in range(m2.shape[1]):
-            m2[j, o] = max(max(a2[2 * j, o], a2[2 * j + 1, o]), 0.0)
+        for o in range(c2):
+            m2[j, o] = max(max(a2[o, 2 * j], a2[o, 2 * j + 1]), 0.0)
     _conv1x3(m2, k3, b3, a3)
     for k in range(out.shape[0]):
         out[k] = fcb[k]
@@ -155,16 +185,18 @@ def _conv1x3(a, kernel, bias, out):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def fused_logits(image, ints, w, s, out):  # pragma: no cover - compiled
-    """Logits of one uint8 image ``(rows, width)`` into ``out``."""
+def fused_logits(image, ints, w, s):  # pragma: no cover - compiled
+    """Logits (a new float32 array) of one uint8 image ``(rows, width)``."""
     rows, width = image.shape
     for r in range(rows):
         for c in range(width):
             s[1 + r * width + c] = image[r, c]
     _logits(w, s, ints)
     logits = _views(w, s, ints)[1][6]
+    out = np.empty(logits.shape[0], np.float32)
     for k in range(out.shape[0]):
         out[k] = logits[k]
+    return out
 
 
 @njit(cache=True, nogil=True)
@@ -283,24 +315,27 @@ class FusedForward:
     ) -> None:
         k1, k2, k3, fcb = weights[0], weights[2], weights[4], weights[7]
         w1, w2 = pooled
-        c1, c2, c3 = k1.shape[1], k2.shape[1], k3.shape[1]
+        taps, c1, c2, c3 = k1.shape[0], k1.shape[1], k2.shape[1], k3.shape[1]
+        n1 = rows * width
+        # The first layer's bias and patch table channels- and tap-major, as it loops.
+        tables = list(weights)
+        tables[1] = np.asarray(weights[1]).reshape(n1, c1).T
         # float32 weights held as float64 (exact), so the products vectorise unconverted.
         self.weights = np.concatenate(
-            [np.asarray(a, np.float32).reshape(-1) for a in weights]
+            [np.asarray(a, np.float32).reshape(-1) for a in tables]
         ).astype(np.float64)
-        dims = [rows, width, k1.shape[0], c1, c2, c3, w1, w2, fcb.shape[0]]
-        self.ints = np.concatenate([dims, np.asarray(take1).reshape(-1)]).astype(np.int64)
+        dims = [rows, width, taps, c1, c2, c3, w1, w2, fcb.shape[0]]
+        patches = np.asarray(take1).reshape(n1, taps).T.reshape(-1)
+        self.ints = np.concatenate([dims, patches]).astype(np.int64)
         self.outputs = int(fcb.shape[0])
-        self._size = scratch_size(rows, width, c1, c2, c3, self.outputs)
+        self._size = scratch_size(rows, width, taps, c1, c2, c3, self.outputs)
         self._scratch = self.buffer()
 
     def __call__(self, image: NDArray[np.uint8]) -> NDArray[np.float32]:
         """Logits of one image (a fresh array: callers may keep it)."""
-        out = np.empty(self.outputs, np.float32)
         if image.dtype != np.uint8 or not image.flags.c_contiguous:
             image = np.ascontiguousarray(image, dtype=np.uint8)
-        fused_logits(image, self.ints, self.weights, self._scratch, out)
-        return out
+        return fused_logits(image, self.ints, self.weights, self._scratch)
 
     def buffer(self) -> NDArray[np.float64]:
         """A fresh scratch buffer (pixels, feature maps, logits) for another caller."""

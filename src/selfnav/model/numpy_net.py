@@ -33,6 +33,7 @@ class NumpyCNN:
     def __init__(self, spec: ModelSpec, tensors: dict[str, NDArray]) -> None:
         self.spec = spec
         rows, width = spec.rows, spec.width
+        self._one = (rows, width)
         self._w1_, self._w2_ = spec.pooled_widths()
         c1, c2, c3 = CHANNELS
         # Layer 1: im2col over the zero-padded image; patch (kh, 3) flattened row-major.
@@ -77,10 +78,12 @@ class NumpyCNN:
 
     def logits(self, images: ArrayLike) -> NDArray[np.float32]:
         """Raw outputs (n, 3) for uint8 images (n, rows, width), or (3,) for one image."""
+        if type(images) is np.ndarray and images.shape == self._one:
+            return self.fused(images)  # one image: the compiled call
         x = np.asarray(images)
         rows, width = self.spec.rows, self.spec.width
         if x.shape == (rows, width):
-            return self.fused(x)  # one image: the compiled call
+            return self.fused(x)
         single = x.ndim == 2
         if single:
             x = x[None]

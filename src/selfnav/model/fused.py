@@ -85,9 +85,7 @@ def _views(w, s, ints):  # pragma: no cover - compiled
     return weights, maps, ints[9 : 9 + n1 * taps].reshape((taps, n1))
 
 
-def scratch_size(
-    rows: int, width: int, taps: int, c1: int, c2: int, c3: int, outputs: int
-) -> int:
+def scratch_size(rows: int, width: int, taps: int, c1: int, c2: int, c3: int, outputs: int) -> int:
     """Values in the buffer :func:`_views` lays out for a network of this shape."""
     w1 = width // 2
     w2 = w1 // 2

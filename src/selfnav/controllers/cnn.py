@@ -230,6 +230,12 @@ class CNNController:
             self._outputs(self.image(ranges, bearing_deg, goal_bearing_deg)), dtype=float
         )
 
+    @property
+    def fused(self) -> FusedDecider | None:
+        """The compiled decision (numpy backend; None on the others), for loops that
+        drive whole runs in compiled code (:mod:`selfnav.evaluation.compiled_runs`)."""
+        return self._fused
+
     def decide(
         self, ranges: NDArray[np.float64], bearing_deg: float, goal_bearing_deg: float = 0.0
     ) -> Decision:

@@ -25,11 +25,15 @@ from numpy.typing import NDArray
 from tqdm.auto import tqdm
 
 from selfnav.controllers.base import Controller
+from selfnav.evaluation.compiled_runs import compiled_decider, drive_compiled
 from selfnav.evaluation.rollout import START_MODES, Trajectory, goal_point_array
 from selfnav.frames import yaw_to_bearing_deg
 from selfnav.sim.compass import read_bearing_deg
 from selfnav.sim.compiled import Arena, step_runs
 from selfnav.sim.simulator import Simulator
+
+#: Decisions a compiled run makes between updates of a progress bar.
+PROGRESS_CHUNK = 500
 
 
 @runtime_checkable
@@ -104,6 +108,11 @@ def drive_together(
     beams = {s.lidar.config.beams for s in sims}
     if len(beams) != 1:
         raise ValueError(f"runs driven together need the same lidar beams, got {sorted(beams)}")
+    # Runs a compiled loop can drive whole (see compiled_runs) go first, one call each.
+    fast = [] if track else [compiled_decider(s, batch or each[r]) for r, s in enumerate(sims)]
+    compiled = [r for r, c in enumerate(fast) if c is not None]
+    if compiled:
+        return _with_compiled(sims, controllers, decisions, start, progress, desc, compiled, fast)
     plain = np.array([not (track or _stepped_alone(s)) for s in sims], dtype=bool)
     groups = _groups(sims, plain)
     stepped = np.flatnonzero(~plain).tolist()  # runs whose own simulator steps them
@@ -180,6 +189,41 @@ def drive_together(
         )
         for r, s in enumerate(sims)
     ]
+
+
+def _with_compiled(sims, controllers, decisions, start, progress, desc, compiled, fast):
+    """:func:`drive_together` with the runs ``compiled`` driven by their ``fast``
+    controllers in compiled loops and the others in lockstep."""
+    found: dict[int, Trajectory] = {}
+    total = len(compiled) * decisions
+    with tqdm(total=total, desc=desc, unit="dec", disable=not progress, mininterval=0.5) as bar:
+        for r in compiled:
+            found[r] = _compiled_run(sims[r], fast[r], decisions, start, bar if progress else None)
+    rest = [r for r in range(len(sims)) if r not in found]
+    if rest:
+        batch = isinstance(controllers, BatchController)
+        others = controllers if batch else [controllers[r] for r in rest]
+        driven = drive_together(
+            [sims[r] for r in rest], others, decisions, start, False, progress, desc
+        )
+        found.update(zip(rest, driven, strict=True))
+    return [found[r] for r in range(len(sims))]
+
+
+def _compiled_run(sim, controller, decisions, start, bar) -> Trajectory:
+    n, beams = decisions, sim.lidar.config.beams
+    starts, ends = np.empty((n, 3)), np.empty((n, 3))
+    chosen, bearings, lengths = np.empty(n, dtype=np.int8), np.empty(n), np.empty(n)
+    collided, reached = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
+    scans = np.empty((n, beams), dtype=np.float32)
+    records = (starts, ends, chosen, bearings, collided, reached, lengths, scans)
+    drive_compiled(
+        sim, controller, records, start, chunk=PROGRESS_CHUNK if bar else None, progress=bar
+    )
+    return Trajectory(
+        starts, ends, chosen, bearings, collided, reached, lengths, scans,
+        sim.goal_bearing_deg, sim.robot.decision_period_s, goal_point_array(sim),
+    )  # fmt: skip
 
 
 def _stepped_alone(sim: Simulator) -> bool:

@@ -269,35 +269,39 @@ def _choose(logits, head, factors, biased, allowed, rule, work):  # pragma: no c
 
 
 @njit(cache=True, nogil=True)
-def fused_decide(ranges, bearings, goals, allowed, scene, ints, w, s, choices):  # pragma: no cover
-    """Decisions for scans ``ranges`` (n, beams) read at compass ``bearings`` (n,) with
-    goal bearings ``goals`` (n,): ``choices[i]`` = move index 0..2, or ``-code`` for a
-    scan :func:`scan_pixels` refuses (then the rest are not decided).
+def decide_scan(ranges, bearing, goal, allowed, scene, ints, w, s):  # pragma: no cover
+    """The move index 0..2 for one scan ``ranges`` (beams,) read at compass ``bearing``
+    with goal bearing ``goal``, or ``-code`` for a scan :func:`scan_pixels` refuses.
 
     ``scene`` = [max_range_m, min downsampling (0/1), max_invalid_fraction, head (0
     softmax, 1 multi-label), output bias x, 3 rule thresholds, 30 bias-table entries,
-    then each image column's beam angle]; ``allowed`` (n, 3) rules moves out.
+    then each image column's beam angle]; ``allowed`` (3,) rules moves out.
     """
     rows = ints[0]
-    table = scene[8:38].reshape((5, 3, 2))
-    columns = scene[38:]
-    x = scene[4]
-    head = int(scene[3])
     maps = _views(w, s, ints)[1]
     flat, logits, work = maps[0], maps[6], maps[7]
+    code = scan_pixels(
+        ranges, bearing, goal, scene[38:], scene[0], scene[1] > 0, rows, scene[2], flat
+    )
+    if code != PIXELS_OK:
+        return -code
+    _logits(w, s, ints)
+    x = scene[4]
     factors = work[9:12]
+    if x != 0.0:
+        _factors(bearing, goal, scene[8:38].reshape((5, 3, 2)), x, factors)
+    return _choose(logits, int(scene[3]), factors, x != 0.0, allowed, scene[5:8], work)
+
+
+@njit(cache=True, nogil=True)
+def fused_decide(ranges, bearings, goals, allowed, scene, ints, w, s, choices):  # pragma: no cover
+    """:func:`decide_scan` for scans ``ranges`` (n, beams) with ``bearings`` (n,),
+    ``goals`` (n,) and ``allowed`` (n, 3) into ``choices``; after a refused scan the
+    rest are not decided."""
     for i in range(ranges.shape[0]):
-        bearing, goal = bearings[i], goals[i]
-        code = scan_pixels(
-            ranges[i], bearing, goal, columns, scene[0], scene[1] > 0, rows, scene[2], flat
-        )
-        if code != PIXELS_OK:
-            choices[i] = -code
+        choices[i] = decide_scan(ranges[i], bearings[i], goals[i], allowed[i], scene, ints, w, s)
+        if choices[i] < 0:
             return
-        _logits(w, s, ints)
-        if x != 0.0:
-            _factors(bearing, goal, table, x, factors)
-        choices[i] = _choose(logits, head, factors, x != 0.0, allowed[i], scene[5:8], work)
 
 
 class FusedForward:
@@ -409,6 +413,13 @@ class FusedDecider:
         goals = np.ascontiguousarray(goal_bearings_deg, dtype=np.float64)
         self._run(ranges, bearings, goals, self._every[:n], choices)
         return choices
+
+    def kernel_args(self) -> tuple[NDArray, ...]:
+        """``(scene, ints, weights, scratch)``: what :func:`decide_scan` takes after the
+        scan, bearings and allowed moves, for loops compiled elsewhere (the scratch is
+        this decider's: one caller at a time)."""
+        net = self._net
+        return self._scene, net.ints, net.weights, self._scratch
 
     def _run(self, ranges, bearings, goals, allowed, choices) -> None:
         net = self._net

@@ -504,6 +504,10 @@ class Lidar:
             o.grid.spans,
         )
 
+    def kernel_args(self) -> tuple:
+        """What :func:`cast_scan_grid` takes after the pose, for loops compiled elsewhere."""
+        return self._args()
+
     def scan(
         self, x: float, y: float, yaw: float, rng: np.random.Generator | None = None
     ) -> NDArray[np.float64]:

@@ -98,9 +98,11 @@ def _logits(w, s, ints):  # pragma: no cover - compiled
     """The network's logits (into its slot of ``s``) for the pixels in ``s``'s ``flat``.
 
     Each sum runs in the order of :class:`NumpyCNN`'s products (the bias, then the
-    kernel's rows in order), whatever the loop order: the first two layers loop over
-    positions innermost (long loops over channels-first maps vectorise; loops over a
-    handful of channels pay their set-up at every position), the third over channels.
+    kernel's rows in order), whatever the loop order. Loops are laid out for few memory
+    round trips: a partial sum takes three or four of its terms at a time (in order, so
+    the same roundings) before it is stored again, and the first two layers loop over
+    positions innermost on channels-first maps (long loops vectorise; loops over a
+    handful of channels pay their set-up at every position).
     """
     weights, maps, take1 = _views(w, s, ints)
     k1, b1, k2, b2, k3, b3, fc, fcb = weights
@@ -117,11 +119,13 @@ def _logits(w, s, ints):  # pragma: no cover - compiled
     for o in range(c1):
         for p in range(n1):
             a1[o, p] = b1[o, p]
-    for t in range(taps):
+    for t in range(0, taps, 3):  # a kernel row (3 taps) at a time
         for o in range(c1):
-            k = k1[t, o]
+            u0, u1, u2 = k1[t, o], k1[t + 1, o], k1[t + 2, o]
             for p in range(n1):
-                a1[o, p] += patches[t, p] * k
+                a1[o, p] = (
+                    a1[o, p] + patches[t, p] * u0 + patches[t + 1, p] * u1 + patches[t + 2, p] * u2
+                )
     # Max pool over the rows (2x2 on a 2-row map, 1x2 on one row), then ReLU.
     w1 = m1.shape[1]
     for o in range(c1):
@@ -131,19 +135,26 @@ def _logits(w, s, ints):  # pragma: no cover - compiled
                 best = max(best, a1[o, width + 2 * j])
                 best = max(best, a1[o, width + 2 * j + 1])
             m1[o, j] = max(best, 0.0)
-    # Layer 2, channels-first: one long loop over positions per kernel entry.
+    # Layer 2, channels-first: four input channels a pass over the positions.
     c2 = a2.shape[0]
     for o in range(c2):
         for j in range(w1):
             a2[o, j] = b2[o]
     for t in range(3):
         lo, hi = max(0, 1 - t), min(w1, w1 + 1 - t)
-        for i in range(c1):
+        for i in range(0, c1, 4):
             row = t * c1 + i
             for o in range(c2):
-                k = k2[row, o]
+                u0, u1, u2, u3 = k2[row, o], k2[row + 1, o], k2[row + 2, o], k2[row + 3, o]
                 for j in range(lo, hi):
-                    a2[o, j] += m1[i, j + t - 1] * k
+                    src = j + t - 1
+                    a2[o, j] = (
+                        a2[o, j]
+                        + m1[i, src] * u0
+                        + m1[i + 1, src] * u1
+                        + m1[i + 2, src] * u2
+                        + m1[i + 3, src] * u3
+                    )
     for j in range(m2.shape[0]):
         for o in range(c2):
             m2[j, o] = max(max(a2[o, 2 * j], a2[o, 2 * j + 1]), 0.0)
@@ -164,7 +175,8 @@ def _logits(w, s, ints):  # pragma: no cover - compiled
 
 @njit(cache=True, nogil=True)
 def _conv1x3(a, kernel, bias, out):  # pragma: no cover - compiled
-    """A 'same' 1x3 convolution on a channels-last map ``a`` (w, cin) into ``out``."""
+    """A 'same' 1x3 convolution on a channels-last map ``a`` (w, cin) into ``out``,
+    four input channels a pass over the output channels."""
     w, cin = a.shape
     cout = out.shape[1]
     for j in range(w):
@@ -174,12 +186,19 @@ def _conv1x3(a, kernel, bias, out):  # pragma: no cover - compiled
             src = j + t - 1
             if src < 0 or src >= w:
                 continue
-            for i in range(cin):
-                v = a[src, i]
-                if v != 0.0:
-                    row = t * cin + i
-                    for o in range(cout):
-                        out[j, o] += v * kernel[row, o]
+            for i in range(0, cin, 4):
+                v0, v1, v2, v3 = a[src, i], a[src, i + 1], a[src, i + 2], a[src, i + 3]
+                if v0 == 0.0 and v1 == 0.0 and v2 == 0.0 and v3 == 0.0:
+                    continue
+                row = t * cin + i
+                for o in range(cout):
+                    out[j, o] = (
+                        out[j, o]
+                        + v0 * kernel[row, o]
+                        + v1 * kernel[row + 1, o]
+                        + v2 * kernel[row + 2, o]
+                        + v3 * kernel[row + 3, o]
+                    )
 
 
 @njit(cache=True, nogil=True)

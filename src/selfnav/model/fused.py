@@ -40,8 +40,8 @@ def _views(w, s, ints):  # pragma: no cover - compiled
     tap-major (taps, rows*width); ``w`` holds k1 (taps, c1), b1 (c1, rows*width), k2
     (3*c1, c2), b2, k3 (3*c2, c3), b3, fc (w2*c3, outputs) and its bias, row-major;
     ``s`` the pixels (``flat``: slot 0 the padding, then the image row-major), the
-    first layer's patches (taps, rows*width), the channels-first maps a1, m1, a2, the
-    channels-last maps m2, a3, the logits and 12 values of work space.
+    first layer's patches (taps, rows*width), the channels-first maps a1, m1, a2, m2,
+    a3, the logits and 12 values of work space.
     """
     rows, width, taps, c1, c2, c3, w1, w2, outs = (
         ints[0], ints[1], ints[2], ints[3], ints[4], ints[5], ints[6], ints[7], ints[8]
@@ -76,8 +76,8 @@ def _views(w, s, ints):  # pragma: no cover - compiled
         s[fp:f1].reshape((c1, n1)),
         s[f1:f2].reshape((c1, w1)),
         s[f2:f3].reshape((c2, w1)),
-        s[f3:f4].reshape((w2, c2)),
-        s[f4:f5].reshape((w2, c3)),
+        s[f3:f4].reshape((c2, w2)),
+        s[f4:f5].reshape((c3, w2)),
         s[f5 : f5 + outs],
         s[f5 + outs : f5 + outs + 12],
         s[f0:fp].reshape((taps, n1)),
@@ -100,9 +100,10 @@ def _logits(w, s, ints):  # pragma: no cover - compiled
     Each sum runs in the order of :class:`NumpyCNN`'s products (the bias, then the
     kernel's rows in order), whatever the loop order. Loops are laid out for few memory
     round trips: a partial sum takes three or four of its terms at a time (in order, so
-    the same roundings) before it is stored again, and the first two layers loop over
+    the same roundings) before it is stored again, and the convolutions loop over
     positions innermost on channels-first maps (long loops vectorise; loops over a
-    handful of channels pay their set-up at every position).
+    handful of channels pay their set-up at every position). Hence the shapes
+    :class:`FusedForward` checks: taps, channels and outputs in whole groups.
     """
     weights, maps, take1 = _views(w, s, ints)
     k1, b1, k2, b2, k3, b3, fc, fcb = weights
@@ -135,69 +136,56 @@ def _logits(w, s, ints):  # pragma: no cover - compiled
                 best = max(best, a1[o, width + 2 * j])
                 best = max(best, a1[o, width + 2 * j + 1])
             m1[o, j] = max(best, 0.0)
-    # Layer 2, channels-first: four input channels a pass over the positions.
-    c2 = a2.shape[0]
-    for o in range(c2):
-        for j in range(w1):
-            a2[o, j] = b2[o]
-    for t in range(3):
-        lo, hi = max(0, 1 - t), min(w1, w1 + 1 - t)
-        for i in range(0, c1, 4):
-            row = t * c1 + i
-            for o in range(c2):
-                u0, u1, u2, u3 = k2[row, o], k2[row + 1, o], k2[row + 2, o], k2[row + 3, o]
-                for j in range(lo, hi):
-                    src = j + t - 1
-                    a2[o, j] = (
-                        a2[o, j]
-                        + m1[i, src] * u0
-                        + m1[i + 1, src] * u1
-                        + m1[i + 2, src] * u2
-                        + m1[i + 3, src] * u3
-                    )
-    for j in range(m2.shape[0]):
-        for o in range(c2):
-            m2[j, o] = max(max(a2[o, 2 * j], a2[o, 2 * j + 1]), 0.0)
+    _conv1x3(m1, k2, b2, a2)
+    for o in range(a2.shape[0]):
+        for j in range(m2.shape[1]):
+            m2[o, j] = max(max(a2[o, 2 * j], a2[o, 2 * j + 1]), 0.0)
     _conv1x3(m2, k3, b3, a3)
-    for k in range(out.shape[0]):
-        out[k] = fcb[k]
-    c3 = a3.shape[1]
-    for j in range(a3.shape[0]):
-        for o in range(c3):
-            v = max(a3[j, o], 0.0)
-            if v != 0.0:
+    # Fully connected, on the ReLU of a3 in PyTorch's flattening order (position-major
+    # here): three outputs at a time, their sums run side by side.
+    c3, w2 = a3.shape
+    for k0 in range(0, out.shape[0], 3):
+        s0, s1, s2 = fcb[k0], fcb[k0 + 1], fcb[k0 + 2]
+        for j in range(w2):
+            for o in range(c3):
+                v = max(a3[o, j], 0.0)
                 base = j * c3 + o
-                for k in range(out.shape[0]):
-                    out[k] += v * fc[base, k]
+                s0 += v * fc[base, k0]
+                s1 += v * fc[base, k0 + 1]
+                s2 += v * fc[base, k0 + 2]
+        out[k0], out[k0 + 1], out[k0 + 2] = s0, s1, s2
     for k in range(out.shape[0]):  # float32 logits, as numpy's
         out[k] = np.float32(out[k])
 
 
 @njit(cache=True, nogil=True)
 def _conv1x3(a, kernel, bias, out):  # pragma: no cover - compiled
-    """A 'same' 1x3 convolution on a channels-last map ``a`` (w, cin) into ``out``,
-    four input channels a pass over the output channels."""
-    w, cin = a.shape
-    cout = out.shape[1]
-    for j in range(w):
-        for o in range(cout):
-            out[j, o] = bias[o]
-        for t in range(3):
-            src = j + t - 1
-            if src < 0 or src >= w:
-                continue
-            for i in range(0, cin, 4):
-                v0, v1, v2, v3 = a[src, i], a[src, i + 1], a[src, i + 2], a[src, i + 3]
-                if v0 == 0.0 and v1 == 0.0 and v2 == 0.0 and v3 == 0.0:
-                    continue
-                row = t * cin + i
-                for o in range(cout):
-                    out[j, o] = (
-                        out[j, o]
-                        + v0 * kernel[row, o]
-                        + v1 * kernel[row + 1, o]
-                        + v2 * kernel[row + 2, o]
-                        + v3 * kernel[row + 3, o]
+    """A 'same' 1x3 convolution of a channels-first map ``a`` (cin, w) into ``out``
+    (cout, w): four input channels a pass over the positions."""
+    cin, w = a.shape
+    cout = out.shape[0]
+    for o in range(cout):
+        for j in range(w):
+            out[o, j] = bias[o]
+    for t in range(3):
+        lo, hi = max(0, 1 - t), min(w, w + 1 - t)
+        for i in range(0, cin, 4):
+            row = t * cin + i
+            for o in range(cout):
+                u0, u1, u2, u3 = (
+                    kernel[row, o],
+                    kernel[row + 1, o],
+                    kernel[row + 2, o],
+                    kernel[row + 3, o],
+                )
+                for j in range(lo, hi):
+                    src = j + t - 1
+                    out[o, j] = (
+                        out[o, j]
+                        + a[i, src] * u0
+                        + a[i + 1, src] * u1
+                        + a[i + 2, src] * u2
+                        + a[i + 3, src] * u3
                     )
 
 
@@ -338,6 +326,12 @@ class FusedForward:
         w1, w2 = pooled
         taps, c1, c2, c3 = k1.shape[0], k1.shape[1], k2.shape[1], k3.shape[1]
         n1 = rows * width
+        if taps % 3 or c1 % 4 or c2 % 4 or fcb.shape[0] % 3:
+            raise ValueError(
+                f"the compiled forward pass needs taps in threes, channels in fours and "
+                f"outputs in threes, got {taps} taps, {c1} and {c2} channels, "
+                f"{fcb.shape[0]} outputs"
+            )
         # The first layer's bias and patch table channels- and tap-major, as it loops.
         tables = list(weights)
         tables[1] = np.asarray(weights[1]).reshape(n1, c1).T

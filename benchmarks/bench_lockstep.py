@@ -6,10 +6,12 @@
 Drives ``--seeds`` runs of ``--decisions`` decisions of a CNN controller on each of
 ``--worlds`` worlds (the default arena, then the protocol's unseen arenas) three ways,
 in one process: one by one with :func:`selfnav.evaluation.rollout.drive` (the
-baseline), one by one through the lockstep loop, and all together in lockstep (one
-batched decision per step). Prints the median wall and CPU seconds per 9,999-decision
-run (CPU time shows contention: wall well above CPU means a busy machine) and checks
-that every way gives the same trajectories.
+baseline), one by one through :func:`~selfnav.evaluation.lockstep.drive_together` (a
+run of 9,999 decisions alone: for a CNN on the numpy backend, one compiled loop), and
+all together in one ``drive_together`` call (what an evaluation's seeds and worlds
+do). Prints the median wall and CPU seconds per 9,999-decision run (CPU time shows
+contention: wall well above CPU means a busy machine) and checks that every way gives
+the same trajectories.
 """
 
 from __future__ import annotations
@@ -51,10 +53,10 @@ def main() -> None:
 
     ways = {
         "drive(), one run at a time (baseline)": lambda: [drive(s, controller, n) for s in sims()],
-        "lockstep loop, one run at a time": lambda: [
+        "drive_together, one run at a time": lambda: [
             drive_together([s], controller, n)[0] for s in sims()
         ],
-        f"lockstep, {runs} runs together": lambda: drive_together(sims(), controller, n),
+        f"drive_together, {runs} runs at once": lambda: drive_together(sims(), controller, n),
     }
     drive_together(sims()[:1], controller, 10)  # compile and warm up before timing
     reference = None

@@ -145,3 +145,20 @@ def test_runs_with_movers_or_a_goal_point_drive_as_alone(cnn, worlds):
     for a, b in zip(alone, together, strict=True):
         _same(a, b)
     assert together[-1].goal_point.size == 3
+
+
+def test_compiled_runs_resume_across_chunks_and_draw_from_each_runs_generator(
+    cnn, worlds, monkeypatch
+):
+    from selfnav.evaluation import lockstep
+
+    monkeypatch.setattr(lockstep, "PROGRESS_CHUNK", 7)  # progress bars split the run
+    alone_sims = _sims(worlds)
+    alone = [drive(s, load_controller(cnn), DECISIONS) for s in alone_sims]
+    sims = _sims(worlds)
+    together = drive_together(sims, load_controller(cnn), DECISIONS, progress=True)
+    for a, b in zip(alone, together, strict=True):
+        _same(a, b)
+    # The resets drew from each simulator's own generator, as many times as drive's did.
+    for a, b in zip(alone_sims, sims, strict=True):
+        assert a.rng.random() == b.rng.random()

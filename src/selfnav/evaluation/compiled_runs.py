@@ -19,9 +19,10 @@ import math
 
 import numpy as np
 from numba import njit
-from numpy.typing import NDArray
+from tqdm.auto import tqdm
 
 from selfnav.controllers.cnn import CNNController
+from selfnav.evaluation.rollout import Trajectory, goal_point_array
 from selfnav.frames import Pose
 from selfnav.model.fused import decide_scan
 from selfnav.sim.compiled import Arena, at_goal, fits, sweep
@@ -113,25 +114,35 @@ def compiled_decider(sim: Simulator, controller: object) -> CNNController | None
 def drive_compiled(
     sim: Simulator,
     controller: CNNController,
-    records: tuple[NDArray, ...],
+    decisions: int,
     start: str = "random",
     chunk: int | None = None,
-    progress=None,
-) -> None:
-    """Fill one run's ``records`` (as :func:`drive_run` takes them) from ``sim``'s pose,
-    ``chunk`` decisions a call (all by default), updating ``progress`` (a tqdm bar) after
-    each; leaves ``sim`` as a Python-driven run would (its generator drawn from, its
-    robot where the last reset put it)."""
+    progress: tqdm | None = None,
+) -> Trajectory:
+    """``drive(sim, controller, decisions, start)``'s trajectory from one compiled loop,
+    ``chunk`` decisions a call (all by default), updating ``progress`` after each; leaves
+    ``sim`` as lockstep does (its generator drawn from as ``drive`` draws, its robot where
+    the last reset put it)."""
     fused = controller.fused
-    assert fused is not None
+    if fused is None:
+        raise ValueError("a compiled run needs a CNN controller on the numpy backend")
+    n = decisions
+    records = (
+        np.empty((n, 3)),  # starts
+        np.empty((n, 3)),  # ends
+        np.empty(n, dtype=np.int8),  # decisions
+        np.empty(n),  # bearings
+        np.zeros(n, dtype=bool),  # collided
+        np.zeros(n, dtype=bool),  # reached the goal
+        np.empty(n),  # path lengths
+        np.empty((n, sim.lidar.config.beams), dtype=np.float32),  # scans
+    )
     pose = sim.pose.as_array()
     state = np.concatenate([pose, pose, pose, [0.0]])
     a = Arena.build(sim.world, sim.robot, sim.goal_bearing_deg, sim.goal_margin_m)
     arena = (a.moves, a.bumper, a.polygons, a.centres, a.radii, a.zones, a.bounds, a.goal)
-    allowed = np.ones(3, dtype=np.bool_)
-    decider = (float(sim.goal_bearing_deg), allowed, *fused.kernel_args())
+    decider = (float(sim.goal_bearing_deg), np.ones(3, dtype=np.bool_), *fused.kernel_args())
     lidar = sim.lidar.kernel_args()
-    n = len(records[2])
     step = chunk or n
     for first in range(0, n, step):
         stop = min(first + step, n)
@@ -141,10 +152,15 @@ def drive_compiled(
         if status == _NO_ROOM:
             raise WorldError("no start zone has room for the robot's bumper")
         if status < 0:  # a scan the compiled checks refuse: raise the readable error
-            scans, bearings = records[7], records[3]
+            bearings, scans = records[3], records[7]
             controller.decide(scans[at].astype(np.float64), bearings[at], sim.goal_bearing_deg)
             raise ValueError(f"the controller refused the scan of decision {at}")
         if progress is not None:
             progress.update(stop - first)
     if state[9] > 0:
         sim.reset(Pose(float(state[6]), float(state[7]), float(state[8])))
+    starts, ends, chosen, bearings, collided, reached, lengths, scans = records
+    return Trajectory(
+        starts, ends, chosen, bearings, collided, reached, lengths, scans,
+        sim.goal_bearing_deg, sim.robot.decision_period_s, goal_point_array(sim),
+    )  # fmt: skip

@@ -11,7 +11,9 @@ that simulator's generator in the order :func:`selfnav.evaluation.rollout.drive`
 makes them, and each kernel computes a run's numbers as it does for the run alone, so
 every run's trajectory is exactly the one ``drive`` gives it. Runs with realism,
 moving obstacles or a goal point, or whose controller plans from the simulator's pose
-(the expert), step their own simulator one by one inside the same loop.
+(the expert), step their own simulator one by one inside the same loop. A CNN's run
+that needs no Python between decisions skips the loop altogether: it is driven whole
+in compiled code (:mod:`selfnav.evaluation.compiled_runs`), to the same trajectory.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from numpy.typing import NDArray
 from tqdm.auto import tqdm
 
 from selfnav.controllers.base import Controller
+from selfnav.controllers.cnn import CNNController
 from selfnav.evaluation.compiled_runs import compiled_decider, drive_compiled
 from selfnav.evaluation.rollout import START_MODES, Trajectory, goal_point_array
 from selfnav.frames import yaw_to_bearing_deg
@@ -109,10 +112,9 @@ def drive_together(
     if len(beams) != 1:
         raise ValueError(f"runs driven together need the same lidar beams, got {sorted(beams)}")
     # Runs a compiled loop can drive whole (see compiled_runs) go first, one call each.
-    fast = [] if track else [compiled_decider(s, batch or each[r]) for r, s in enumerate(sims)]
-    compiled = [r for r, c in enumerate(fast) if c is not None]
-    if compiled:
-        return _with_compiled(sims, controllers, decisions, start, progress, desc, compiled, fast)
+    fast = [None if track else compiled_decider(s, batch or each[r]) for r, s in enumerate(sims)]
+    if any(c is not None for c in fast):
+        return _with_compiled(sims, controllers, decisions, start, progress, desc, fast)
     plain = np.array([not (track or _stepped_alone(s)) for s in sims], dtype=bool)
     groups = _groups(sims, plain)
     stepped = np.flatnonzero(~plain).tolist()  # runs whose own simulator steps them
@@ -191,39 +193,33 @@ def drive_together(
     ]
 
 
-def _with_compiled(sims, controllers, decisions, start, progress, desc, compiled, fast):
-    """:func:`drive_together` with the runs ``compiled`` driven by their ``fast``
-    controllers in compiled loops and the others in lockstep."""
+def _with_compiled(
+    sims: Sequence[Simulator],
+    controllers: BatchController | Sequence[Controller],
+    decisions: int,
+    start: str,
+    progress: bool,
+    desc: str,
+    fast: list[CNNController | None],
+) -> list[Trajectory]:
+    """:func:`drive_together` with each run that has a ``fast`` controller driven by it
+    in one compiled loop, and the others in lockstep."""
     found: dict[int, Trajectory] = {}
-    total = len(compiled) * decisions
+    total = sum(c is not None for c in fast) * decisions
     with tqdm(total=total, desc=desc, unit="dec", disable=not progress, mininterval=0.5) as bar:
-        for r in compiled:
-            found[r] = _compiled_run(sims[r], fast[r], decisions, start, bar if progress else None)
+        chunk = PROGRESS_CHUNK if progress else None
+        for r, controller in enumerate(fast):
+            if controller is not None:
+                found[r] = drive_compiled(sims[r], controller, decisions, start, chunk, bar)
     rest = [r for r in range(len(sims)) if r not in found]
     if rest:
         batch = isinstance(controllers, BatchController)
-        others = controllers if batch else [controllers[r] for r in rest]
+        others = controllers if batch else [controllers[r] for r in rest]  # type: ignore[index]
         driven = drive_together(
             [sims[r] for r in rest], others, decisions, start, False, progress, desc
         )
         found.update(zip(rest, driven, strict=True))
     return [found[r] for r in range(len(sims))]
-
-
-def _compiled_run(sim, controller, decisions, start, bar) -> Trajectory:
-    n, beams = decisions, sim.lidar.config.beams
-    starts, ends = np.empty((n, 3)), np.empty((n, 3))
-    chosen, bearings, lengths = np.empty(n, dtype=np.int8), np.empty(n), np.empty(n)
-    collided, reached = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
-    scans = np.empty((n, beams), dtype=np.float32)
-    records = (starts, ends, chosen, bearings, collided, reached, lengths, scans)
-    drive_compiled(
-        sim, controller, records, start, chunk=PROGRESS_CHUNK if bar else None, progress=bar
-    )
-    return Trajectory(
-        starts, ends, chosen, bearings, collided, reached, lengths, scans,
-        sim.goal_bearing_deg, sim.robot.decision_period_s, goal_point_array(sim),
-    )  # fmt: skip
 
 
 def _stepped_alone(sim: Simulator) -> bool:

@@ -13,10 +13,12 @@ process (the old one first in each round), and the load average before and after
 from __future__ import annotations
 
 import argparse
-import importlib.util
+import importlib
 import os
 import statistics
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -45,10 +47,10 @@ def main() -> None:
     parser.add_argument("model", help="a model directory")
     parser.add_argument("before", help="another commit's selfnav/model/fused.py")
     args = parser.parse_args()
-    spec = importlib.util.spec_from_file_location("fused_before", args.before)
-    assert spec is not None and spec.loader is not None
-    before = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(before)
+    # Imported by name from its folder, so numba's cache of it can find it again.
+    path = Path(args.before).resolve()
+    sys.path.insert(0, str(path.parent))
+    before = importlib.import_module(path.stem)
     print(f"load average before: {os.getloadavg()[0]:.1f}")
     net = CNNController(args.model).model.numpy_net()
     old = before.FusedForward(

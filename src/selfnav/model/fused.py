@@ -29,6 +29,8 @@ from selfnav.model.spec import DecisionRule
 SECTOR_ROWS = ("N", "E", "W", "S+", "S-")
 #: ``head`` code of a multi-label model (0: the paper's softmax).
 _MULTILABEL = 1
+#: numpy's uint8 descriptor (any other, even an equal one, takes the converting path).
+_UINT8 = np.dtype(np.uint8)
 
 
 @njit(cache=True, nogil=True)
@@ -348,7 +350,7 @@ class FusedForward:
 
     def __call__(self, image: NDArray[np.uint8]) -> NDArray[np.float32]:
         """Logits of one image (a fresh array: callers may keep it)."""
-        if image.dtype != np.uint8 or not image.flags.c_contiguous:
+        if image.dtype is not _UINT8 or not image.flags.c_contiguous:  # `is`: 4x quicker
             image = np.ascontiguousarray(image, dtype=np.uint8)
         return fused_logits(image, self.ints, self.weights, self._scratch)
 

@@ -25,13 +25,11 @@ from selfnav.controllers.cnn import CNNController
 from selfnav.evaluation.rollout import Trajectory, goal_point_array
 from selfnav.frames import Pose
 from selfnav.model.fused import decide_scan
-from selfnav.sim.compiled import Arena, at_goal, fits, sweep
+from selfnav.sim.compiled import RESET_ATTEMPTS, Arena, at_goal, fits, sweep
 from selfnav.sim.lidar import cast_scan_grid
 from selfnav.sim.shapes import WorldError
 from selfnav.sim.simulator import Simulator
 
-#: Attempts at a random reset, as ``Simulator.reset`` makes them.
-RESET_ATTEMPTS = 1000
 #: ``drive_run``'s status when no start zone had room for the robot.
 _NO_ROOM = -1000
 
@@ -106,9 +104,14 @@ def compiled_decider(sim: Simulator, controller: object) -> CNNController | None
     if not isinstance(controller, CNNController) or controller.fused is None:
         return None
     c = sim.lidar.config
-    plain = not (sim.realism.active or sim.movers is not None or sim.goal_point is not None)
     quiet = not c.noise and c.dropout_prob == 0 and sim.compass.noise_std_deg == 0
-    return controller if plain and quiet and c.beams == controller.lidar.beams else None
+    plain = quiet and not stepped_alone(sim)
+    return controller if plain and c.beams == controller.lidar.beams else None
+
+
+def stepped_alone(sim: Simulator) -> bool:
+    """Whether a run needs its own simulator's ``step``: what the batch kernels leave out."""
+    return sim.realism.active or sim.movers is not None or sim.goal_point is not None
 
 
 def drive_compiled(

@@ -28,7 +28,7 @@ from tqdm.auto import tqdm
 
 from selfnav.controllers.base import Controller
 from selfnav.controllers.cnn import CNNController
-from selfnav.evaluation.compiled_runs import compiled_decider, drive_compiled
+from selfnav.evaluation.compiled_runs import compiled_decider, drive_compiled, stepped_alone
 from selfnav.evaluation.rollout import START_MODES, Trajectory, goal_point_array
 from selfnav.frames import yaw_to_bearing_deg
 from selfnav.sim.compass import read_bearing_deg
@@ -115,7 +115,7 @@ def drive_together(
     fast = [None if track else compiled_decider(s, batch or each[r]) for r, s in enumerate(sims)]
     if any(c is not None for c in fast):
         return _with_compiled(sims, controllers, decisions, start, progress, desc, fast)
-    plain = np.array([not (track or _stepped_alone(s)) for s in sims], dtype=bool)
+    plain = np.array([not (track or stepped_alone(s)) for s in sims], dtype=bool)
     groups = _groups(sims, plain)
     stepped = np.flatnonzero(~plain).tolist()  # runs whose own simulator steps them
     noisy = [r for r in np.flatnonzero(plain).tolist() if _noisy(sims[r])]
@@ -220,11 +220,6 @@ def _with_compiled(
         )
         found.update(zip(rest, driven, strict=True))
     return [found[r] for r in range(len(sims))]
-
-
-def _stepped_alone(sim: Simulator) -> bool:
-    """Whether a run needs its own simulator's ``step``: what the batch kernels leave out."""
-    return sim.realism.active or sim.movers is not None or sim.goal_point is not None
 
 
 def _noisy(sim: Simulator) -> bool:

@@ -11,7 +11,9 @@ that simulator's generator in the order :func:`selfnav.evaluation.rollout.drive`
 makes them, and each kernel computes a run's numbers as it does for the run alone, so
 every run's trajectory is exactly the one ``drive`` gives it. Runs with realism,
 moving obstacles or a goal point, or whose controller plans from the simulator's pose
-(the expert), step their own simulator one by one inside the same loop.
+(the expert), step their own simulator one by one inside the same loop. A CNN's run
+that needs no Python between decisions skips the loop altogether: it is driven whole
+in compiled code (:mod:`selfnav.evaluation.compiled_runs`), to the same trajectory.
 """
 
 from __future__ import annotations
@@ -25,11 +27,16 @@ from numpy.typing import NDArray
 from tqdm.auto import tqdm
 
 from selfnav.controllers.base import Controller
+from selfnav.controllers.cnn import CNNController
+from selfnav.evaluation.compiled_runs import compiled_decider, drive_compiled, stepped_alone
 from selfnav.evaluation.rollout import START_MODES, Trajectory, goal_point_array
 from selfnav.frames import yaw_to_bearing_deg
 from selfnav.sim.compass import read_bearing_deg
 from selfnav.sim.compiled import Arena, step_runs
 from selfnav.sim.simulator import Simulator
+
+#: Decisions a compiled run makes between updates of a progress bar.
+PROGRESS_CHUNK = 500
 
 
 @runtime_checkable
@@ -104,7 +111,11 @@ def drive_together(
     beams = {s.lidar.config.beams for s in sims}
     if len(beams) != 1:
         raise ValueError(f"runs driven together need the same lidar beams, got {sorted(beams)}")
-    plain = np.array([not (track or _stepped_alone(s)) for s in sims], dtype=bool)
+    # Runs a compiled loop can drive whole (see compiled_runs) go first, one call each.
+    fast = [None if track else compiled_decider(s, batch or each[r]) for r, s in enumerate(sims)]
+    if any(c is not None for c in fast):
+        return _with_compiled(sims, controllers, decisions, start, progress, desc, fast)
+    plain = np.array([not (track or stepped_alone(s)) for s in sims], dtype=bool)
     groups = _groups(sims, plain)
     stepped = np.flatnonzero(~plain).tolist()  # runs whose own simulator steps them
     noisy = [r for r in np.flatnonzero(plain).tolist() if _noisy(sims[r])]
@@ -182,9 +193,33 @@ def drive_together(
     ]
 
 
-def _stepped_alone(sim: Simulator) -> bool:
-    """Whether a run needs its own simulator's ``step``: what the batch kernels leave out."""
-    return sim.realism.active or sim.movers is not None or sim.goal_point is not None
+def _with_compiled(
+    sims: Sequence[Simulator],
+    controllers: BatchController | Sequence[Controller],
+    decisions: int,
+    start: str,
+    progress: bool,
+    desc: str,
+    fast: list[CNNController | None],
+) -> list[Trajectory]:
+    """:func:`drive_together` with each run that has a ``fast`` controller driven by it
+    in one compiled loop, and the others in lockstep."""
+    found: dict[int, Trajectory] = {}
+    total = sum(c is not None for c in fast) * decisions
+    with tqdm(total=total, desc=desc, unit="dec", disable=not progress, mininterval=0.5) as bar:
+        chunk = PROGRESS_CHUNK if progress else None
+        for r, controller in enumerate(fast):
+            if controller is not None:
+                found[r] = drive_compiled(sims[r], controller, decisions, start, chunk, bar)
+    rest = [r for r in range(len(sims)) if r not in found]
+    if rest:
+        batch = isinstance(controllers, BatchController)
+        others = controllers if batch else [controllers[r] for r in rest]  # type: ignore[index]
+        driven = drive_together(
+            [sims[r] for r in rest], others, decisions, start, False, progress, desc
+        )
+        found.update(zip(rest, driven, strict=True))
+    return [found[r] for r in range(len(sims))]
 
 
 def _noisy(sim: Simulator) -> bool:

@@ -96,6 +96,12 @@ def test_initial_starts_layouts_and_standard_metrics():
     for key in ("success_rate", "spl", "collisions_per_km"):
         assert key in report and key in report["per_seed"][0]
     assert "success" in e.table() and "walls" in e.table()
+    # Each world's direction bound: what shortest traverses from its starts score.
+    walls = report["unseen_worlds"]["worlds"][0]
+    assert 0.9 < report["direction_bound"] <= 1.0 and 0.9 < walls["direction_bound"] <= 1.0
+    ratio = report["direction"]["mean"] / report["direction_bound"]
+    assert report["direction_of_bound"] == pytest.approx(ratio)
+    assert "dir. bound" in e.table()
 
 
 def test_turned_world_puts_the_goal_east():

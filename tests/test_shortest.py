@@ -36,3 +36,28 @@ def test_an_enclosed_pocket_has_no_path(make_world):
     assert ShortestPaths(world).length(5.0, 5.0) == math.inf
     with pytest.raises(ValueError, match="cell_m"):
         ShortestPaths(world, cell_m=0.0)
+
+
+def test_direction_bound_is_one_on_open_floor_and_lower_behind_a_wall(make_world):
+    import numpy as np
+
+    from selfnav.evaluation.metrics import direction_bound
+    from selfnav.sim.kinematics import RobotConfig
+    from selfnav.sim.shapes import StartZone
+
+    zone = [StartZone(2.0, 5.0, 0.5)]
+    open_floor = make_world(width=10.0, length=30.0, zones=zone)
+    paths = ShortestPaths(open_floor)
+    assert paths.to_go(5.0, 2.0) == pytest.approx(27.0)
+    assert direction_bound(paths, open_floor, RobotConfig()) == pytest.approx(1.0, abs=1e-3)
+    walled = make_world([Box(4.5, 15.0, 9.0, 0.2)], width=10.0, length=30.0, zones=zone)
+    paths = ShortestPaths(walled)
+    # The initial pose's bound: its gain to the goal line over the detour round the wall.
+    x, y = 2.0, 5.0
+    expected = (29.0 - y) / paths.length(x, y)
+    assert direction_bound(paths, walled, RobotConfig(), "initial") == pytest.approx(expected)
+    assert 0.85 < expected < 0.95
+    # A point sealed off from the goal counts for nothing; none reachable gives None.
+    assert paths.direction_bound([np.array([[2.0, 5.0], [5.0, 15.0]])]) == pytest.approx(expected)
+    sealed = ShortestPaths(make_world([Box(5.0, 15.0, 10.0, 0.4)], width=10.0, length=30.0))
+    assert sealed.direction_bound([np.array([[5.0, 5.0]])]) is None

@@ -24,10 +24,12 @@ def test_the_suite_writes_every_cell_as_json_csv_markdown_and_a_figure(tmp_path,
     for r in rows:
         assert abs(r["direction"]) <= 1.0 + 1e-9 and 0.0 <= r["collision_avoidance"] <= 1.0
         assert r["success_rate"] is None or 0.0 <= r["success_rate"] <= 1.0
+        assert 0.5 < r["direction_bound"] <= 1.0  # shortest traverses from the start
     table = list(csv.DictReader((out / "suite.csv").read_text().splitlines()))
     assert len(table) == len(rows) and {"spl", "success_rate", "controller"} <= set(table[0])
     assert (out / "suite.png").stat().st_size > 1000
     assert "| greedy | forest | harsh | moving |" in (out / "suite.md").read_text()
+    assert "| direction bound | direction / bound |" in (out / "suite.md").read_text()
     assert "| vfh | map | none | static |" in capsys.readouterr().out
 
 

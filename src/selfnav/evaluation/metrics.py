@@ -21,6 +21,12 @@ run's last, unfinished episode is not counted):
   end (:class:`selfnav.sim.shortest.ShortestPaths`); only with a planner given;
 * **collisions per km** driven, and **decisions per collision**.
 
+Beside direction, each world gets its **direction bound**
+(:func:`direction_bound`): the direction of shortest collision-free traverses from
+its start zones, about the most any controller that finishes them can score there
+(well below 1 in a maze), so that direction / bound separates the world's share of
+a low figure from the controller's.
+
 With a goal point (``run.goal_point``) the goal bearing of each decision is the
 bearing from its start to the point: direction is then the distance gained towards
 the point over the path driven, north time the share of decisions facing the point,
@@ -48,6 +54,10 @@ from selfnav.frames import (
     heading_offset_deg,
     yaw_to_bearing_deg,
 )
+from selfnav.sim.kinematics import RobotConfig
+from selfnav.sim.shortest import ShortestPaths
+from selfnav.sim.usability import zone_room
+from selfnav.sim.world import World
 
 #: The headline figures, in report order.
 HEADLINE = ("direction", "north_time", "collision_avoidance")
@@ -146,6 +156,30 @@ def run_metrics(
         collisions_per_km=collisions / (length / 1000.0) if length > 0 else 0.0,
         decisions_per_collision=n / collisions if collisions else None,
     )
+
+
+def direction_bound(
+    paths: ShortestPaths, world: World, robot: RobotConfig, start: str = "random"
+) -> float | None:
+    """The world's direction bound for a run's starts: every start zone with equal odds
+    (the paper's resets), or only the initial pose (``start="initial"``)."""
+    zones = [zone_room(world, z, robot) for z in world.start_zones]
+    if start == "initial":
+        zones = [zones[0][:1]]
+    return paths.direction_bound(zones)
+
+
+def bound_figures(runs: list[tuple[float, float | None]]) -> dict[str, float | None]:
+    """``direction_bound`` (mean over runs) and ``direction_of_bound`` (mean of each run's
+    direction / its world's bound) of runs given as ``(direction, bound)``; runs with no
+    bound are left out, ``None`` when none has one."""
+    pairs = [(d, b) for d, b in runs if b is not None and b > 0]
+    if not pairs:
+        return {"direction_bound": None, "direction_of_bound": None}
+    return {
+        "direction_bound": float(np.mean([b for _, b in pairs])),
+        "direction_of_bound": float(np.mean([d / b for d, b in pairs])),
+    }
 
 
 def mean_std(values: list[float | None]) -> dict[str, float | None]:

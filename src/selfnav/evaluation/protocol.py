@@ -31,7 +31,15 @@ from selfnav import atomic
 from selfnav.controllers.base import Controller
 from selfnav.controllers.registry import NEEDS_SIM, SEEDED, load_controller
 from selfnav.evaluation.lockstep import BatchController, drive_together
-from selfnav.evaluation.metrics import HEADLINE, STANDARD, RunMetrics, run_metrics, summarise
+from selfnav.evaluation.metrics import (
+    HEADLINE,
+    STANDARD,
+    RunMetrics,
+    bound_figures,
+    direction_bound,
+    run_metrics,
+    summarise,
+)
 from selfnav.evaluation.rollout import START_MODES, Trajectory
 from selfnav.pools import process_pool
 from selfnav.sim import layouts as world_kinds
@@ -73,6 +81,8 @@ class RunResult:
     metrics: RunMetrics
     trajectory: Trajectory
     seconds: float
+    #: The world's direction bound for the run's starts (:func:`direction_bound`).
+    direction_bound: float | None = None
 
 
 def run_one(
@@ -143,7 +153,8 @@ def run_together(
     for (w, seed), sim, traj in zip(runs, sims, trajectories, strict=True):
         planner = shortest_paths(worlds[w], sim.robot.bumper_extent_m, goal_bearing_deg)
         metrics = run_metrics(traj, goal_bearing_deg, planner.length)
-        results.append(RunResult(worlds[w].world_id, seed, metrics, traj, seconds))
+        bound = direction_bound(planner, worlds[w], sim.robot, start)
+        results.append(RunResult(worlds[w].world_id, seed, metrics, traj, seconds, bound))
     return results
 
 
@@ -207,16 +218,19 @@ class Evaluation:
             g = self.world.goal
             out["goal"] = {"x": g.x, "y": g.y, "r": g.r}
         out.update(summarise([r.metrics for r in self.runs]))
+        out.update(_bounds(self.runs))
         out["per_seed"] = [_per_run(r) for r in self.runs]
         if self.unseen:
             all_unseen = [r.metrics for _, runs in self.unseen for r in runs]
             out["unseen_worlds"] = {
                 **summarise(all_unseen),
+                **_bounds([r for _, runs in self.unseen for r in runs]),
                 "worlds": [
                     {
                         "world_id": w.world_id,
                         "layout": kind,
                         **summarise([r.metrics for r in runs]),
+                        **_bounds(runs),
                         "per_seed": [_per_run(r) for r in runs],
                     }
                     for (w, runs), kind in zip(self.unseen, self.unseen_kinds(), strict=True)
@@ -232,19 +246,24 @@ class Evaluation:
 
     def table(self) -> str:
         """A text table: the training world, all unseen worlds, then each layout kind."""
-        rows = [("world", self.world.world_id, summarise([r.metrics for r in self.runs]))]
+        groups = [("world", self.world.world_id, self.runs)]
         if self.unseen:
-            all_unseen = [r.metrics for _, runs in self.unseen for r in runs]
-            rows.append(("unseen", f"{len(self.unseen)} worlds", summarise(all_unseen)))
+            all_unseen = [r for _, runs in self.unseen for r in runs]
+            groups.append(("unseen", f"{len(self.unseen)} worlds", all_unseen))
             kinds = self.unseen_kinds()
             for kind in dict.fromkeys(kinds):
                 pairs = zip(self.unseen, kinds, strict=True)
-                runs = [r.metrics for (_, rs), k in pairs if k == kind for r in rs]
-                rows.append(("  " + kind, f"{kinds.count(kind)} worlds", summarise(runs)))
+                runs = [r for (_, rs), k in pairs if k == kind for r in rs]
+                groups.append(("  " + kind, f"{kinds.count(kind)} worlds", runs))
+        rows = [
+            (label, ident, {**summarise([r.metrics for r in runs]), **_bounds(runs)})
+            for label, ident, runs in groups
+        ]
         keys = HEADLINE + STANDARD
         head = (
             f"{'':14} {'':16} {'direction':>15} {'north time':>15} {'collision avoid.':>16} "
-            f"{'success':>15} {'SPL':>15} {'coll./km':>9} {'arrivals':>9} {'collisions':>10}"
+            f"{'success':>15} {'SPL':>15} {'coll./km':>9} {'arrivals':>9} {'collisions':>10} "
+            f"{'dir. bound':>10} {'dir./bound':>10}"
         )
         title = (
             f"{self.controller}: {len(self.seeds)} seeds x {self.decisions} decisions, "
@@ -267,7 +286,8 @@ class Evaluation:
             lines.append(
                 f"{label:14} {ident:16} {cells[0]:>15} {cells[1]:>15} {cells[2]:>16} "
                 f"{cells[3]:>15} {cells[4]:>15} {cells[5]:>9} {s['goal_arrivals']:>9} "
-                f"{s['collisions']:>10}"
+                f"{s['collisions']:>10} {_percent(s['direction_bound']):>10} "
+                f"{_percent(s['direction_of_bound']):>10}"
             )
         return "\n".join(lines)
 
@@ -278,6 +298,14 @@ def _jsonable(v: Any) -> bool:
     except TypeError:
         return False
     return True
+
+
+def _percent(value: float | None) -> str:
+    return "-" if value is None else f"{100 * value:.1f}%"
+
+
+def _bounds(runs: list[RunResult]) -> dict[str, float | None]:
+    return bound_figures([(r.metrics.direction, r.direction_bound) for r in runs])
 
 
 def _per_run(r: RunResult) -> dict[str, Any]:

@@ -24,7 +24,7 @@ from tqdm.auto import tqdm
 
 from selfnav import atomic
 from selfnav.controllers.registry import NEEDS_SIM, load_controller
-from selfnav.evaluation.metrics import summarise
+from selfnav.evaluation.metrics import bound_figures, summarise
 from selfnav.evaluation.protocol import UNSEEN_WORLD_SEED, RunResult, run_one
 from selfnav.evaluation.rollout import START_MODES
 from selfnav.pools import process_pool
@@ -80,6 +80,7 @@ class Cell:
             "motion": self.motion,
             "world_id": self.world_id,
             **{k: s[k]["mean"] for k in FIGURES},
+            **bound_figures([(r.metrics.direction, r.direction_bound) for r in self.runs]),
             "episodes": s["episodes"],
             "goal_arrivals": s["goal_arrivals"],
             "collisions": s["collisions"],
@@ -119,12 +120,14 @@ class Suite:
     def markdown(self) -> str:
         """The table as Markdown: one line per cell, percentages."""
         head = (
-            "| controller | world | realism | motion | direction | success | SPL | coll. avoid. |"
+            "| controller | world | realism | motion | direction | success | SPL | coll. avoid. "
+            "| direction bound | direction / bound |"
         )
-        lines = [head, "|" + "---|" * 8]
+        lines = [head, "|" + "---|" * 10]
         for r in self.rows():
             cells = [percent(r[k]) for k in ("direction", "success_rate", "spl")]
             cells.append(percent(r["collision_avoidance"], 2))
+            cells += [percent(r["direction_bound"]), percent(r["direction_of_bound"])]
             lines.append(
                 f"| {r['controller']} | {r['world']} | {r['realism']} | {r['motion']} | "
                 + " | ".join(cells)

@@ -15,6 +15,12 @@ most about one cell (0.1 m by default) near obstacles, so ``l`` is within a few
 per cent of the true shortest path of a point robot in the inflated world. It
 ignores the robot's turning limits (20.4 degrees per move), so ``l`` is
 optimistic for this robot: SPL reads low rather than high.
+
+The same paths bound the paper's **direction** (SPEC section 9): a traverse from a
+point must still gain :meth:`ShortestPaths.to_go` along the goal bearing and drives at
+least ``l``, so no controller that finishes it scores above ``to_go / l`` there
+(:meth:`ShortestPaths.direction_bound`). In a maze that is far below 1: the world,
+not the controller, caps the figure.
 """
 
 from __future__ import annotations
@@ -114,14 +120,16 @@ class ShortestPaths:
         o = world.obstacles
         gap = clearance_many(points, o.polygons, o.centres, o.radii).reshape(nx, ny)
         self.free = gap > bumper_radius_m
+        self.goal = goal
+        ex, ey = goal_direction(goal_bearing_deg)
+        w, h = world.width, world.length
+        corners = np.array([[0, 0], [w, 0], [0, h], [w, h]])
+        self._axis = (ex, ey)
+        self._limit = float((corners @ np.array([ex, ey])).max()) - goal_margin_m
         if goal is not None:
             source = np.hypot(gx - goal.x, gy - goal.y) <= goal.r
         else:
-            ex, ey = goal_direction(goal_bearing_deg)
-            w, h = world.width, world.length
-            corners = np.array([[0, 0], [w, 0], [0, h], [w, h]])
-            limit = float((corners @ np.array([ex, ey])).max()) - goal_margin_m
-            source = gx * ex + gy * ey >= limit
+            source = gx * ex + gy * ey >= self._limit
         self.distance = _dijkstra(self.free, source, _STEPS, self.cell_m)
 
     def length(self, x: float, y: float) -> float:
@@ -143,3 +151,26 @@ class ShortestPaths:
     def lengths(self, points: NDArray[np.float64]) -> NDArray[np.float64]:
         """:meth:`length` of each point (n, 2)."""
         return np.array([self.length(float(p[0]), float(p[1])) for p in np.asarray(points)])
+
+    def to_go(self, x: float, y: float) -> float:
+        """Displacement still to gain from ``(x, y)``: along the goal bearing to the goal
+        end, or (with a goal point) towards the point until within its tolerance."""
+        if self.goal is not None:
+            return max(math.hypot(self.goal.x - x, self.goal.y - y) - self.goal.r, 0.0)
+        return max(self._limit - (x * self._axis[0] + y * self._axis[1]), 0.0)
+
+    def direction_bound(self, zones: list[NDArray[np.float64]]) -> float | None:
+        """The best direction of traverses that start in ``zones`` (each an (n, 2) array
+        of start points, drawn zone by zone with equal odds): mean gain over mean
+        shortest length, each zone's points averaged; ``None`` if no point reaches the
+        goal. Optimistic, like :meth:`length`, by the robot's turning limit."""
+        gains, lengths = [], []
+        for points in zones:
+            pts = np.asarray(points, dtype=float).reshape(-1, 2)
+            ls = self.lengths(pts)
+            ok = np.isfinite(ls)
+            if ok.any():
+                gains.append(float(np.mean([self.to_go(*p) for p in pts[ok]])))
+                lengths.append(float(ls[ok].mean()))
+        total = sum(lengths)
+        return sum(gains) / total if total > 0 else None

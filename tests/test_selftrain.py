@@ -172,6 +172,18 @@ def test_resume_with_another_config_and_bad_options_are_refused(tmp_path):
         selftrain(tmp_path / "b", _tiny(), backend="slurm")
 
 
+def test_the_profiles_drive_more_often_in_the_hard_built_kinds():
+    from selfnav.sim.layouts import KINDS
+
+    for name in ("quick", "full"):
+        config = profile(name)
+        worlds = [config.world_of(0, w) for w in range(config.worlds_per_round)]
+        kinds = [kind for kind, _ in worlds]
+        assert set(kinds) == set(KINDS) and len({seed for _, seed in worlds}) == len(worlds)
+        assert kinds.count("office") == kinds.count("maze") == 3
+        assert kinds.count("corridors") == 2 and kinds.count("arena") == 1
+
+
 def test_the_round_kept_is_the_best_on_the_validation_world():
     from selfnav.selftrain.rounds import best_round
 

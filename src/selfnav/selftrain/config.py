@@ -19,6 +19,12 @@ from selfnav.sim.layouts import KINDS, check_kinds
 TRAIN_WORLD_SEED = 100_000
 #: The world each round is scored on (a generated arena no evaluation uses).
 VALIDATION_WORLD_SEED = 50_000
+#: The kinds the profiles drive in, in turn: every kind once, then the built kinds
+#: where a network trained on one world of each still failed (doorways, side rooms,
+#: dead ends) again, the office and maze twice. More of their states took a quick
+#: run's success on unseen offices from 7 % to 29 % and on mazes from 87 % to 94 %,
+#: with the default arena's unharmed (BENCHMARKS.md, "Self-training").
+TRAINING_KINDS: tuple[str, ...] = (*KINDS, "corridors", "office", "maze", "office", "maze")
 
 
 @dataclass(frozen=True)
@@ -32,10 +38,11 @@ class SelfTrainConfig:
         seed: seeds worlds, driving and training.
         image: ``2x67`` (compass row and lidar) or ``1x67``.
         worlds_per_round: generated worlds per round (one chunk each), layout kinds
-            in turn from ``layouts``.
+            in turn from ``layouts`` (one of each of :data:`TRAINING_KINDS` by default).
         states_per_world: decisions driven (and labelled) in each.
-        layouts: world kinds trained on (:data:`selfnav.sim.layouts.KINDS`): every kind
-            by default, so rooms, corridors, mazes and posts are seen as well as box fields.
+        layouts: world kinds trained on, in turn (:data:`selfnav.sim.layouts.KINDS`; a
+            kind named twice gets twice the worlds): :data:`TRAINING_KINDS` by default,
+            so rooms, corridors, mazes and posts are seen as well as box fields.
         epsilon: share of random moves while the network drives.
         random_episode: moves per random-walk episode in round 0 (from random poses).
         policy_starts: ``zones`` or ``anywhere``: where a driven robot starts again.
@@ -50,9 +57,9 @@ class SelfTrainConfig:
     horizon: int = 5
     seed: int = 0
     image: str = "2x67"
-    worlds_per_round: int = 12
+    worlds_per_round: int = len(TRAINING_KINDS)
     states_per_world: int = 12_000
-    layouts: tuple[str, ...] = KINDS
+    layouts: tuple[str, ...] = TRAINING_KINDS
     epsilon: float = 0.1
     random_episode: int = 30
     policy_starts: str = "zones"
@@ -105,7 +112,6 @@ class SelfTrainConfig:
 PROFILES = {
     "quick": SelfTrainConfig(
         rounds=2,
-        worlds_per_round=10,
         states_per_world=6_400,
         train=TrainConfig(
             learning_rate=2e-3, epochs=5, batch_size=256, optimizer="adam", validation_fraction=0.1

@@ -12,7 +12,7 @@ from pathlib import Path
 
 from selfnav.cli.args import positive_int
 from selfnav.collection.config import BACKENDS
-from selfnav.selftrain.config import PROFILES, SelfTrainConfig
+from selfnav.selftrain.config import PROFILES
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -32,7 +32,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--horizon",
         type=positive_int,
         metavar="H",
-        help=f"label horizon ({SelfTrainConfig.horizon})",
+        help="label horizon (profile's: "
+        + ", ".join(f"{name} {c.horizon}" for name, c in PROFILES.items())
+        + ")",
     )
     p.add_argument("--seed", type=int, default=0, help="seed, >= 0 (0)")
     p.add_argument("--workers", type=positive_int, default=1, metavar="K", help="processes (1)")

@@ -112,6 +112,10 @@ class SelfTrainConfig:
 PROFILES = {
     "quick": SelfTrainConfig(
         rounds=2,
+        # Labels looking 7 moves ahead, not 5: fewer loops in side rooms and dead ends
+        # and more finished office traverses on unseen worlds, the default arena's kept
+        # (BENCHMARKS.md, "Self-training"), for 40 % more CPU.
+        horizon=7,
         states_per_world=6_400,
         train=TrainConfig(
             learning_rate=2e-3, epochs=5, batch_size=256, optimizer="adam", validation_fraction=0.1

@@ -17,8 +17,12 @@ from selfnav.sim.layouts import KINDS, check_kinds
 #: Training worlds are generated with seeds from here on: far from the default arena
 #: (0) and from the evaluation's unseen worlds (1000 + k), so none is ever trained on.
 TRAIN_WORLD_SEED = 100_000
-#: The world each round is scored on (a generated arena no evaluation uses).
+#: The seed of the worlds each round is scored on (no evaluation or training uses it).
 VALIDATION_WORLD_SEED = 50_000
+#: Their kinds: an arena alone scores every round 100 % once the network finishes its
+#: traverses, and then kept a full run's first round, whose offices and mazes were
+#: far worse than its last round's (BENCHMARKS.md, "Self-training").
+VALIDATION_KINDS: tuple[str, ...] = ("arena", "corridors", "office", "maze")
 #: The kinds the profiles drive in, in turn: every kind once, then the built kinds
 #: where a network trained on one world of each still failed (doorways, side rooms,
 #: dead ends) again, the office and maze twice. More of their states took a quick
@@ -50,7 +54,7 @@ class SelfTrainConfig:
         warm_epochs: epochs of rounds k >= 1, which start from round k - 1's network and
             train on every round's states so far (0: a fresh network, ``train.epochs``).
         rule: the decision rule written into the model.
-        eval_seeds, eval_decisions: each round's score on the validation world.
+        eval_seeds, eval_decisions: each round's score on each validation world.
     """
 
     rounds: int = 3

@@ -9,7 +9,8 @@ never an evaluation world), labels every visited state with
 simulated trials: no human, no planner at run time) and stores them as
 ``selfnav-records/2`` shards, one per world. A fresh multi-label network is then
 trained on every round's states so far (the data only grows, as in DAgger),
-starting from the previous round's weights, and scored on a validation world.
+starting from the previous round's weights, and scored on validation worlds (an
+arena, corridors, an office and a maze no evaluation or training uses).
 
 Layout of ``OUT`` (also a model directory: the last round's network)::
 
@@ -58,7 +59,7 @@ from selfnav.executors import (
     unpack_directory,
 )
 from selfnav.model.spec import ModelSpec
-from selfnav.selftrain.config import VALIDATION_WORLD_SEED, SelfTrainConfig
+from selfnav.selftrain.config import VALIDATION_KINDS, VALIDATION_WORLD_SEED, SelfTrainConfig
 from selfnav.selftrain.driving import drive
 from selfnav.sim import layouts
 from selfnav.sim.compiled import Arena
@@ -239,15 +240,25 @@ def _lap(timings: dict[str, float], name: str, wall0: float, cpu0: float, extra:
 
 
 def _score(model_dir: Path, config: SelfTrainConfig) -> dict[str, Any]:
-    """The round's network on the validation world, in this process: a few thousand
-    decisions take seconds, less than starting worker processes would."""
+    """The round's network on the validation worlds (:data:`VALIDATION_KINDS`), in this
+    process: a few thousand decisions each take seconds, less than starting worker
+    processes would. Figures are means over every world's runs, so that a round which
+    drives the arena as well and the office better wins: the arena alone cannot tell
+    rounds apart once each finishes all its traverses there."""
+    from selfnav.evaluation.metrics import summarise
     from selfnav.evaluation.protocol import evaluate
 
-    world = layouts.generate("arena", VALIDATION_WORLD_SEED)
-    e = evaluate(str(model_dir), world, seeds=config.eval_seeds, decisions=config.eval_decisions)
-    report = e.report()
+    worlds = [layouts.generate(kind, VALIDATION_WORLD_SEED) for kind in VALIDATION_KINDS]
+    runs = [
+        r.metrics
+        for world in worlds
+        for r in evaluate(
+            str(model_dir), world, seeds=config.eval_seeds, decisions=config.eval_decisions
+        ).runs
+    ]
+    report = summarise(runs)
     keys = ("direction", "north_time", "collision_avoidance", "success_rate", "spl")
-    out: dict[str, Any] = {"world_id": world.world_id}
+    out: dict[str, Any] = {"world_id": worlds[0].world_id, "layouts": list(VALIDATION_KINDS)}
     out.update({k: report[k] for k in keys})
     out.update({k: report[k] for k in ("goal_arrivals", "collisions", "total_decisions")})
     return out
@@ -260,16 +271,17 @@ def _score_packed(model: dict[str, bytes], config: SelfTrainConfig) -> dict[str,
 
 
 def best_round(rounds: list[dict[str, Any]]) -> int:
-    """The round whose network ``OUT`` keeps: the best on the validation world (success,
-    then collision avoidance, then direction; the later round on a tie). A round can
-    overfit what the previous network visited; the evaluation worlds are never looked at."""
+    """The round whose network ``OUT`` keeps: the best on the validation worlds by success
+    plus direction (issue 10's two targets, weighed alike: a robot circling in a dead
+    end never collides, so only direction shows it), then collision avoidance; the later
+    round on a tie. A round can overfit what the previous network visited; the
+    evaluation worlds are never looked at."""
 
-    def score(k: int) -> tuple[float, float, float, int]:
+    def score(k: int) -> tuple[float, float, int]:
         e = rounds[k]["evaluation"]
         return (
-            e["success_rate"]["mean"] or 0.0,
+            (e["success_rate"]["mean"] or 0.0) + (e["direction"]["mean"] or 0.0),
             e["collision_avoidance"]["mean"] or 0.0,
-            e["direction"]["mean"] or 0.0,
             k,
         )
 

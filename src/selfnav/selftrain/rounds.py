@@ -15,7 +15,7 @@ arena, corridors, an office and a maze no evaluation or training uses).
 Layout of ``OUT`` (also a model directory: the last round's network)::
 
     OUT/model.json, weights.safetensors, curves.csv   the final network: the round
-                                                      best on the validation world
+                                                      best on the validation worlds
     OUT/selftrain.json                                per round: states, labels,
                                                       training curve, evaluation
     OUT/timings.json                                  wall times (not in selftrain.json,

@@ -113,13 +113,15 @@ class SelfTrainConfig:
         return kind, seed
 
 
+#: The profiles' label horizon: 7 moves ahead, not 5, gave fewer loops in side rooms
+#: and dead ends and more finished office traverses on unseen worlds, the default
+#: arena's kept (BENCHMARKS.md, "Self-training"), for 40-60 % more CPU.
+_HORIZON = 7
+
 PROFILES = {
     "quick": SelfTrainConfig(
         rounds=2,
-        # Labels looking 7 moves ahead, not 5: fewer loops in side rooms and dead ends
-        # and more finished office traverses on unseen worlds, the default arena's kept
-        # (BENCHMARKS.md, "Self-training"), for 40 % more CPU.
-        horizon=7,
+        horizon=_HORIZON,
         states_per_world=6_400,
         train=TrainConfig(
             learning_rate=2e-3, epochs=5, batch_size=256, optimizer="adam", validation_fraction=0.1
@@ -127,7 +129,7 @@ PROFILES = {
         eval_seeds=2,
         eval_decisions=2000,
     ),
-    "full": SelfTrainConfig(),
+    "full": SelfTrainConfig(horizon=_HORIZON),
 }
 
 

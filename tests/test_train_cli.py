@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pyarrow as pa
 import pytest
 from synthetic_records import make_records, write_records
@@ -76,3 +77,22 @@ def test_paper_profile_end_to_end(records_dir, tmp_path):
     meta = load_model(out).metadata["training"]
     assert meta["config"]["learning_rate"] == 1e-4 and meta["config"]["epochs"] == 20
     assert meta["config"]["batch_size"] == 128 and meta["config"]["momentum"] == 0.9
+
+
+def test_the_handwritten_engine_trains_the_same_network_up_to_rounding(records_dir, tmp_path):
+    outs = {e: tmp_path / e for e in ("autograd", "handwritten")}
+    for engine, out in outs.items():
+        assert _train(records_dir, out, "--image", "2x67", "--engine", engine) == 0
+    models = {e: load_model(out) for e, out in outs.items()}
+    assert {e: m.metadata["engine"] for e, m in models.items()} == {e: e for e in outs}
+    a, h = models["autograd"].tensors, models["handwritten"].tensors
+    assert a.keys() == h.keys()
+    for name in a:
+        assert np.allclose(a[name], h[name], rtol=1e-3, atol=1e-4), name
+
+
+def test_an_unknown_engine_is_refused(records_dir, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        _train(records_dir, tmp_path / "m", "--image", "2x67", "--engine", "fast")
+    assert exit_.value.code == 2 and "--engine" in capsys.readouterr().err
+    assert not (tmp_path / "m").exists()

@@ -26,7 +26,7 @@ from selfnav.cli.args import (
 from selfnav.data.images import Downsample
 from selfnav.data.records import SOURCES
 from selfnav.data.training_sets import PER_DECISION, Kind
-from selfnav.model.training import PROFILES, TrainConfig
+from selfnav.model.training import DEFAULT_ENGINE, ENGINES, PROFILES, TrainConfig
 from selfnav.resources import check_memory
 from selfnav.vocabulary import DECISIONS
 
@@ -75,6 +75,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--learning-rate", type=positive_float, help="override the learning rate")
     p.add_argument("--batch-size", type=positive_int, help="override the mini-batch size")
     config_argument(p, TrainConfig, "threads", type=positive_int)
+    p.add_argument(
+        "--engine",
+        choices=ENGINES,
+        default=DEFAULT_ENGINE,
+        help=f"how gradients are computed: handwritten is faster, rounds differently "
+        f"({DEFAULT_ENGINE})",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -164,7 +171,9 @@ def run(args: argparse.Namespace) -> int:
                 "profile": args.profile,
                 "records": str(args.data),
                 "partial_data": data.summary.get("partial_data", []),
+                "engine": args.engine,
             },
+            engine=args.engine,
         )
         from selfnav.model.training import read_curves_csv
         from selfnav.viz.plots import plot_curves

@@ -552,11 +552,13 @@ def train_and_save(
     config: TrainConfig | None = None,
     progress: bool = False,
     extra_metadata: dict[str, Any] | None = None,
+    engine: str = DEFAULT_ENGINE,
 ) -> Path:
     """Train, then write the model directory: weights, model.json and curves.csv (the
     command line adds curves.png, drawn by :func:`selfnav.viz.plots.plot_curves`)."""
     config = config or TrainConfig()
-    return save_result(train(data, spec, config, progress), data, spec, out, config, extra_metadata)
+    result = train(data, spec, config, progress, engine=engine)
+    return save_result(result, data, spec, out, config, extra_metadata)
 
 
 def save_result(

@@ -5,6 +5,12 @@ single-threaded with the named modules (and their compiled kernels) already
 imported, so each worker forks from it ready in milliseconds, never from a parent
 that may hold threads (tqdm's monitor, Arrow's pools, torch's). Elsewhere they are
 spawned. Each worker's numeric libraries use one thread, so K workers use K cores.
+
+A process has one fork server, started by its first pool and shared by every
+later one, so it imports only what was named before it started: a job that
+opens several pools (``reproduce``: collection, then training and evaluation)
+names all their modules first with :func:`expect_workers`, and each is imported
+once, in the server, instead of once in every worker of the later pools.
 """
 
 from __future__ import annotations
@@ -18,12 +24,21 @@ from multiprocessing.context import BaseContext
 #: Thread-count variables of the numeric libraries (OpenMP, OpenBLAS, MKL).
 THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
+#: Modules the fork server imports when it starts, in order: every pool's so far.
+_preload: list[str] = []
+
+
+def expect_workers(modules: Sequence[str]) -> None:
+    """Have the fork server, if not started yet, import ``modules`` (in order) too."""
+    _preload.extend(m for m in modules if m not in _preload)
+
 
 def start_context(preload: Sequence[str] = ()) -> BaseContext:
     """The multiprocessing context workers start from (see the module docstring)."""
     if "forkserver" in get_all_start_methods():
+        expect_workers(preload)
         context = get_context("forkserver")
-        context.set_forkserver_preload(list(preload))
+        context.set_forkserver_preload(list(_preload))
         return context
     return get_context("spawn")
 

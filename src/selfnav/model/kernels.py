@@ -28,6 +28,12 @@ PINNED_KERNELS = {
     "MKL_CBWR": "AVX2",  # MKL's conditional numerical reproducibility branch
 }
 
+#: What a training process imports before its first step, in order: the pins, torch,
+#: and the compiler configuration that ``torch.use_deterministic_algorithms`` imports
+#: (with ``torch._dynamo`` and sympy: as much CPU again as torch itself). A fork server
+#: preloads them so that its workers do not each pay for them (``selfnav.pools``).
+TRAINING_IMPORTS = ("selfnav.model.kernels", "torch", "torch._inductor.config")
+
 
 def pin_cpu_kernels() -> dict[str, str]:
     """Set each pin the environment does not already set; returns the values in force."""

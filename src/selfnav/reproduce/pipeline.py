@@ -17,6 +17,7 @@ from typing import Any
 
 from selfnav import atomic
 from selfnav.executors import BACKENDS, import_ray, ray_connection
+from selfnav.pools import expect_workers
 from selfnav.reproduce.beyond import beyond_results, write_beyond
 from selfnav.reproduce.beyond import blocks as beyond_blocks
 from selfnav.reproduce.beyond_plan import BUDGETS, BeyondBudget, beyond_plan
@@ -26,7 +27,7 @@ from selfnav.reproduce.plan import Plan, plan
 from selfnav.reproduce.profiles import ReproduceProfile
 from selfnav.reproduce.report import write_report
 from selfnav.reproduce.results import collect_results, write_json
-from selfnav.reproduce.runner import Runner, RunStats, Task
+from selfnav.reproduce.runner import WORKER_IMPORTS, Runner, RunStats, Task
 from selfnav.reproduce.step_kinds import BATCHES, TASKS
 from selfnav.reproduce.suite_step import publish, report_blocks, suite_task
 
@@ -85,6 +86,8 @@ def reproduce(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     the_plan = plan(profile)
+    # Collection starts the one fork server; the step workers that come after fork from it.
+    expect_workers(WORKER_IMPORTS)
     runner = Runner(
         out / CACHE_DIR,
         {**TASKS, "suite": suite_task},

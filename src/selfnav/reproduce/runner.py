@@ -52,6 +52,7 @@ from selfnav.executors import (
     pack_directory,
     unpack_directory,
 )
+from selfnav.model.kernels import TRAINING_IMPORTS
 
 #: Bump to invalidate every cached step (a change in what a step writes).
 CACHE_VERSION = 1
@@ -70,6 +71,8 @@ BatchTask = Callable[
 #: A batch task and what decides which steps may share a batch: steps of the kind
 #: whose ``key(config)`` and inputs are equal (``None``: this step runs alone).
 Batching = tuple[BatchTask, Callable[[dict[str, Any]], str | None]]
+#: What the step workers import before their first step (a fork server does it once).
+WORKER_IMPORTS = ("selfnav.reproduce.step_kinds", *TRAINING_IMPORTS)
 #: Most steps in one batch (a training batch of 6 paper networks holds ~300 MB).
 BATCH_SIZE = 6
 
@@ -481,8 +484,7 @@ class Runner:
                     fn, args = self._unit_job(unit)
                     self._finish_unit(unit, fn(*args), stats)
             elif units:
-                preload = ["selfnav.reproduce.step_kinds"]
-                with executor(self.backend, self.workers, self.address, preload) as pool:
+                with executor(self.backend, self.workers, self.address, WORKER_IMPORTS) as pool:
                     self._run_pool(units, stats, pool)
         stats.seconds = time.perf_counter() - started
         return stats

@@ -1,0 +1,45 @@
+"""Worker pools: one fork server per process imports every module named before it starts."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import textwrap
+from multiprocessing import get_all_start_methods
+
+import pytest
+
+pytestmark = pytest.mark.skipif(
+    "forkserver" not in get_all_start_methods(), reason="no fork server on this platform"
+)
+
+# Run in a fresh interpreter: the test process's fork server may be running already.
+SCRIPT = textwrap.dedent(
+    """
+    from selfnav.pools import expect_workers, process_pool
+
+    ask = "sorted(m for m in ('json.tool', 'colorsys', 'wave') if m in __import__('sys').modules)"
+    expect_workers(["json.tool"])
+    for preload in (["colorsys"], ["wave"]):
+        with process_pool(1, preload=preload) as pool:
+            print(*pool.submit(eval, ask).result())
+    """
+)
+
+
+def test_the_fork_server_imports_what_was_expected_before_its_first_pool():
+    out = subprocess.run(
+        [sys.executable, "-c", SCRIPT], capture_output=True, text=True, check=True, timeout=120
+    ).stdout.splitlines()
+    # The first pool's server imported the expected module and its own; the second
+    # pool shares that server, so its preload is not imported (it comes too late).
+    assert out == ["colorsys json.tool", "colorsys json.tool"]
+
+
+def test_reproduce_workers_get_torch_from_the_server():
+    from selfnav.model.kernels import TRAINING_IMPORTS
+    from selfnav.reproduce.runner import WORKER_IMPORTS
+
+    assert WORKER_IMPORTS[0] == "selfnav.reproduce.step_kinds"
+    # The pins come before torch, so the server's torch reads them.
+    assert TRAINING_IMPORTS.index("selfnav.model.kernels") < TRAINING_IMPORTS.index("torch")

@@ -71,8 +71,9 @@ BatchTask = Callable[
 #: A batch task and what decides which steps may share a batch: steps of the kind
 #: whose ``key(config)`` and inputs are equal (``None``: this step runs alone).
 Batching = tuple[BatchTask, Callable[[dict[str, Any]], str | None]]
-#: What the step workers import before their first step (a fork server does it once).
-WORKER_IMPORTS = ("selfnav.reproduce.step_kinds", *TRAINING_IMPORTS)
+#: What the step workers import before their first step (a fork server does it once),
+#: and collection's kernels compiled there too (:mod:`selfnav.reproduce.warm`).
+WORKER_IMPORTS = ("selfnav.reproduce.step_kinds", *TRAINING_IMPORTS, "selfnav.reproduce.warm")
 #: Most steps in one batch (a training batch of 6 paper networks holds ~300 MB).
 BATCH_SIZE = 6
 

@@ -8,7 +8,8 @@ every process in it is read from ``/proc`` (polled, so Linux only):
 * ``workers``: the server imports only collection's modules, so each step
   worker imports the step kinds, torch and what deterministic mode imports;
 * ``server``: ``expect_workers(WORKER_IMPORTS)`` first (what ``reproduce`` does),
-  so the server imports them once and the workers fork ready.
+  so the server imports them once (and compiles collection's kernels,
+  ``selfnav.reproduce.warm``) and the workers fork ready.
 
 Run::
 

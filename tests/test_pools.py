@@ -43,3 +43,13 @@ def test_reproduce_workers_get_torch_from_the_server():
     assert WORKER_IMPORTS[0] == "selfnav.reproduce.step_kinds"
     # The pins come before torch, so the server's torch reads them.
     assert TRAINING_IMPORTS.index("selfnav.model.kernels") < TRAINING_IMPORTS.index("torch")
+
+
+def test_reproduce_warm_compiles_both_collection_modes_kernels():
+    # What the fork server imports for reproduce: afterwards the random walk's and the
+    # expert's kernels are compiled in this process, so workers forked from it need not.
+    import selfnav.reproduce.warm  # noqa: F401
+    from selfnav.collection.unsupervised import _walk
+    from selfnav.controllers.expert import plan
+
+    assert _walk.signatures and plan.signatures

@@ -12,9 +12,20 @@ draws from its own seeded generators.
 
 from __future__ import annotations
 
+import contextlib
+
 from selfnav.collection.chunks import collect_chunk
 from selfnav.collection.config import CollectConfig
 from selfnav.reproduce.step_kinds import world_for
 
-for _mode in ("unsupervised", "expert"):
-    collect_chunk(world_for(0), CollectConfig(mode=_mode, good=10, chunk_good=10), 0)
+
+def compile_collection() -> None:
+    """A few records of each collection mode, for the kernels they compile."""
+    for mode in ("unsupervised", "expert"):
+        collect_chunk(world_for(0), CollectConfig(mode=mode, good=10, chunk_good=10), 0)
+
+
+# Only an optimisation: an error here must not stop the fork server (which would fail
+# every pool); a worker then compiles what it needs itself, and meets the error there.
+with contextlib.suppress(Exception):
+    compile_collection()

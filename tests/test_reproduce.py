@@ -315,7 +315,7 @@ def test_beyond_the_paper_section_runs_after_the_paper_and_is_timed_on_its_own(c
     assert not outcome.stats.ran  # the paper's steps are all reused ...
     assert (copy_of_smoke / "results.json").read_bytes() == before  # ... and its results kept
     kinds = {s.kind for s in outcome.beyond.ran}
-    assert kinds == {"selftrain", "rl", "beyond-evaluate"}
+    assert kinds == {"selftrain", "rl", "beyond-evaluate", "suite"}
     beyond = json.loads((copy_of_smoke / "beyond.json").read_text())
     assert beyond["groups"] == ["training", "maze"]
     ids = [r["id"] for r in beyond["rows"]]
@@ -341,7 +341,15 @@ def test_beyond_the_paper_section_runs_after_the_paper_and_is_timed_on_its_own(c
     report = (copy_of_smoke / "report.md").read_text()
     assert "## Beyond the paper: a controller that trains itself" in report
     assert "| self-trained + shield |" in report and "| PPO |" in report
-    assert "Beyond the paper, timed on its own: 23 steps ran" in report
+    assert "Beyond the paper, timed on its own: 24 steps ran" in report
+    # The self-trained network in the generalisation table, every cell of the paper's.
+    table = json.loads((copy_of_smoke / "beyond-suite.json").read_text())
+    paper_table = json.loads((copy_of_smoke / "suite.json").read_text())
+    assert {r["controller"] for r in table["rows"]} == {"self-trained"}
+    cells = {(r["world"], r["realism"], r["motion"]) for r in table["rows"]}
+    assert cells == {(r["world"], r["realism"], r["motion"]) for r in paper_table["rows"]}
+    assert "### The self-trained network in the generalisation table" in report
+    assert (copy_of_smoke / "beyond-suite.png").stat().st_size > 10_000
     timings = json.loads((copy_of_smoke / "timings.json").read_text())
     assert timings["beyond_seconds"] > 0 and timings["paper_seconds"] > 0
     first = (copy_of_smoke / "beyond.json").read_bytes()

@@ -17,6 +17,7 @@ from selfnav.reproduce.plan import Plan, Row
 from selfnav.reproduce.profiles import ReproduceProfile
 from selfnav.reproduce.runner import Step
 from selfnav.reproduce.step_kinds import MODEL_DIR
+from selfnav.reproduce.suite_step import selftrain_suite_step
 from selfnav.selftrain.config import TRAIN_WORLD_SEED
 from selfnav.selftrain.config import profile as selftrain_profile
 from selfnav.sim.layouts import KINDS
@@ -86,9 +87,11 @@ class BeyondPlan:
     selftrain: Step
     rl: dict[str, Step]
     rows: list[Row]
+    suite: Step
 
     def steps(self) -> list[Step]:
-        return [self.selftrain, *self.rl.values(), *(e for r in self.rows for e in r.evaluations)]
+        evaluations = (e for r in self.rows for e in r.evaluations)
+        return [self.selftrain, *self.rl.values(), *evaluations, self.suite]
 
 
 def worlds(profile: ReproduceProfile, budget: BeyondBudget) -> list[tuple[str, str, int]]:
@@ -170,4 +173,5 @@ def beyond_plan(
     for name in REFERENCES:
         options = {"depth": profile.expert_depth} if name == "expert" else {}
         add(f"baseline/{name}", name, name, options)
-    return BeyondPlan(budget, selftrain, rl, rows)
+    suite = selftrain_suite_step(profile.name, selftrain)
+    return BeyondPlan(budget, selftrain, rl, rows, suite)

@@ -31,6 +31,9 @@ from selfnav.reproduce.runner import WORKER_IMPORTS, Runner, RunStats, Task
 from selfnav.reproduce.step_kinds import BATCHES, TASKS
 from selfnav.reproduce.suite_step import publish, report_blocks, suite_task
 
+#: Names of the self-trained network's generalisation table files (``beyond-suite.json``...).
+BEYOND_SUITE_PREFIX = "beyond-"
+
 CACHE_DIR = "cache"
 
 
@@ -170,6 +173,8 @@ def _beyond(
     stats = runner.run(bplan.steps())
     results = beyond_results(bplan, runner.cache, profile)
     files.update(write_beyond(results, bplan, runner.cache, out))
+    files.update(publish(runner.cache, bplan.suite, out, prefix=BEYOND_SUITE_PREFIX))
     trained = {"selftrain": bplan.selftrain, **bplan.rl}
     costs = {name: float(runner.cache.info(s)["seconds"]) for name, s in trained.items()}
-    return stats, beyond_blocks(results, costs)
+    suite = report_blocks(out, prefix=BEYOND_SUITE_PREFIX)
+    return stats, [*beyond_blocks(results, costs), *suite]

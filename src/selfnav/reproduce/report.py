@@ -47,9 +47,11 @@ _CAPTIONS = {
     "figA2": "Figure A2: training progress (validation stays low: one image can have several "
     "good moves).",
     "beyond": "Self-training rounds: success, direction and collision avoidance on the "
-    "validation world after each round.",
+    "validation worlds after each round.",
     "suite": "Generalisation: success of each controller by world, realism and static (s) or "
     "moving (m) obstacles.",
+    "beyond-suite": "Generalisation: success of the self-trained network by world, realism "
+    "and static (s) or moving (m) obstacles.",
 }
 
 

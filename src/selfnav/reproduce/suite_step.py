@@ -63,11 +63,26 @@ def suite_step(profile_name: str, rows: list[Any]) -> Step:
     return Step("suite", "generalisation table", config, tuple(models))
 
 
+def selftrain_suite_step(profile_name: str, selftrain: Step) -> Step:
+    """The same table for the self-trained network alone (the section "Beyond the
+    paper" adds it; the reference controllers are in the paper's table already)."""
+    config = {
+        **SIZES.get(profile_name, SIZES["full"]),
+        "controllers": [],
+        "networks": ["self-trained"],
+        "model_dirs": ["."],  # selftrain's model is its step folder itself
+        "motions": list(MOTIONS),
+        "movers": 4,
+    }
+    return Step("suite", "beyond: generalisation table, self-trained", config, (selftrain,))
+
+
 def suite_task(config: dict[str, Any], inputs: list[Path], out: Path, context: dict) -> dict:
     """Run the table with the networks of ``inputs``; its files go into the step's folder."""
     from selfnav.viz.suite import plot_suite
 
-    networks = [str(path / MODEL_DIR) for path in inputs]
+    dirs = config.get("model_dirs", [MODEL_DIR] * len(inputs))
+    networks = [str(path / d) for path, d in zip(inputs, dirs, strict=True)]
     suite = run_suite(
         [*config["controllers"], *networks],
         config["worlds"],
@@ -86,20 +101,20 @@ def suite_task(config: dict[str, Any], inputs: list[Path], out: Path, context: d
     return {"cells": len(suite.cells)}
 
 
-def publish(cache: StepCache, step: Step, out: Path) -> dict[str, Path]:
-    """Copy the step's files into the reproduction's folder."""
+def publish(cache: StepCache, step: Step, out: Path, prefix: str = "") -> dict[str, Path]:
+    """Copy the step's files into the reproduction's folder, names after ``prefix``."""
     files = {}
     for name in FILES:
-        target = out / name
+        target = out / f"{prefix}{name}"
         with atomic.atomic_path(target) as tmp:
             shutil.copyfile(cache.path(step) / name, tmp)
-        files[name] = target
+        files[f"{prefix}{name}"] = target
     return files
 
 
-def report_blocks(out: Path) -> list[tuple]:
-    """The report's section: the table of ``suite.json`` and its figure."""
-    report = json.loads((out / "suite.json").read_text())
+def report_blocks(out: Path, prefix: str = "") -> list[tuple]:
+    """The report's section: the table of ``{prefix}suite.json`` and its figure."""
+    report = json.loads((out / f"{prefix}suite.json").read_text())
     header = ["controller", "world", "realism", "motion", "direction", "success", "SPL"]
     header.append("collision avoidance")
     pct = percent
@@ -115,12 +130,17 @@ def report_blocks(out: Path) -> list[tuple]:
         f"map: the shipped office floor, judged at its goal point), with the perfect robot and "
         f"realism profiles, static and with {report['movers']} people walking through: "
         f"{len(report['seeds'])} run(s) of {report['decisions']:,} decisions per cell, every "
-        "episode from the initial start. Also in suite.csv, suite.json and suite.png; "
+        f"episode from the initial start. Also in {prefix}suite.csv, {prefix}suite.json and "
+        f"{prefix}suite.png; "
         "`selfnav evaluate --suite` makes bigger ones."
     )
+    heading = (2, "Generalisation: world kinds, realism, moving obstacles")
+    if prefix:  # the self-trained network's table, in the section "Beyond the paper"
+        heading = (3, "The self-trained network in the generalisation table")
+        text = text.replace("Every controller", "The self-trained network (no shield)")
     return [
-        ("h", 2, "Generalisation: world kinds, realism, moving obstacles"),
+        ("h", *heading),
         ("p", text),
         ("table", header, body),
-        ("img", "suite", "suite.png"),
+        ("img", f"{prefix}suite", f"{prefix}suite.png"),
     ]

@@ -89,6 +89,8 @@ def test_the_handwritten_engine_trains_the_same_network_up_to_rounding(records_d
     assert a.keys() == h.keys()
     for name in a:
         assert np.allclose(a[name], h[name], rtol=1e-3, atol=1e-4), name
+    # ... and not bit for bit: the flag reached training (the engines round differently).
+    assert any(not np.array_equal(a[name], h[name]) for name in a)
 
 
 def test_an_unknown_engine_is_refused(records_dir, tmp_path, capsys):

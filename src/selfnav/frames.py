@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from enum import Enum
 
 import numpy as np
+from numba.extending import register_jitable
 from numpy.typing import ArrayLike, NDArray
 
 #: Half-width of the goal-facing sector N (and of S around the opposite), degrees.
@@ -29,6 +30,7 @@ def wrap_rad(angle_rad: float) -> float:
     return math.pi - (math.pi - angle_rad) % (2.0 * math.pi)
 
 
+@register_jitable  # also callable from compiled loops (evaluation.compiled_runs)
 def yaw_to_bearing_deg(yaw_rad: ArrayLike) -> NDArray[np.float64]:
     """REP 103 yaw (CCW from east) to a compass bearing (CW from north) in [0, 360)."""
     return np.mod(90.0 - np.degrees(yaw_rad), 360.0)

@@ -23,7 +23,7 @@ from tqdm.auto import tqdm
 
 from selfnav.controllers.cnn import CNNController
 from selfnav.evaluation.rollout import Trajectory, goal_point_array
-from selfnav.frames import Pose
+from selfnav.frames import Pose, yaw_to_bearing_deg
 from selfnav.model.fused import decide_scan
 from selfnav.sim.compiled import RESET_ATTEMPTS, Arena, at_goal, fits, sweep
 from selfnav.sim.lidar import cast_scan_grid
@@ -70,7 +70,7 @@ def drive_run(
     x, y, yaw = state[0], state[1], state[2]
     for i in range(first, stop):
         starts[i, 0], starts[i, 1], starts[i, 2] = x, y, yaw
-        bearing = np.mod(90.0 - np.degrees(yaw), 360.0)
+        bearing = yaw_to_bearing_deg(yaw)
         bearings[i] = bearing
         cast_scan_grid(x, y, yaw, *lidar, ranges)
         for k in range(ranges.shape[0]):

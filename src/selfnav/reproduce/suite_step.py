@@ -49,32 +49,30 @@ def suite_step(profile_name: str, rows: list[Any]) -> Step:
     """The step: its configuration is the table's size and controllers; it depends on
     the first network of each CNN row it shows (``rows``: the plan's
     :class:`~selfnav.reproduce.plan.Row` list)."""
-    size = SIZES.get(profile_name, SIZES["full"])
     by_id = {r.id: r for r in rows}
     ids = [i for i in (*CNN_ROWS, _bias_row(rows)) if i in by_id and by_id[i].models]
     models = [by_id[i].models[0] for i in ids]
-    config = {
-        **size,
-        "controllers": list(CONTROLLERS),
-        "networks": [m.name for m in models],
-        "motions": list(MOTIONS),
-        "movers": 4,
-    }
+    config = _config(profile_name, list(CONTROLLERS), [m.name for m in models])
     return Step("suite", "generalisation table", config, tuple(models))
 
 
 def selftrain_suite_step(profile_name: str, selftrain: Step) -> Step:
     """The same table for the self-trained network alone (the section "Beyond the
     paper" adds it; the reference controllers are in the paper's table already)."""
-    config = {
+    config = _config(profile_name, [], ["self-trained"])
+    config["model_dirs"] = ["."]  # selftrain's model is its step folder itself
+    return Step("suite", "beyond: generalisation table, self-trained", config, (selftrain,))
+
+
+def _config(profile_name: str, controllers: list[str], networks: list[str]) -> dict[str, Any]:
+    """A table's step configuration (and so its cache key): size, controllers, networks."""
+    return {
         **SIZES.get(profile_name, SIZES["full"]),
-        "controllers": [],
-        "networks": ["self-trained"],
-        "model_dirs": ["."],  # selftrain's model is its step folder itself
+        "controllers": controllers,
+        "networks": networks,
         "motions": list(MOTIONS),
         "movers": 4,
     }
-    return Step("suite", "beyond: generalisation table, self-trained", config, (selftrain,))
 
 
 def suite_task(config: dict[str, Any], inputs: list[Path], out: Path, context: dict) -> dict:
@@ -125,8 +123,9 @@ def report_blocks(out: Path, prefix: str = "") -> list[tuple]:
         for r in report["rows"]
     ]
     worlds = ", ".join(dict.fromkeys(r["world"] for r in report["rows"]))
+    subject = "The self-trained network (no shield)" if prefix else "Every controller"
     text = (
-        f"Every controller on worlds it never trained on ({worlds}; "
+        f"{subject} on worlds it never trained on ({worlds}; "
         f"map: the shipped office floor, judged at its goal point), with the perfect robot and "
         f"realism profiles, static and with {report['movers']} people walking through: "
         f"{len(report['seeds'])} run(s) of {report['decisions']:,} decisions per cell, every "
@@ -137,7 +136,6 @@ def report_blocks(out: Path, prefix: str = "") -> list[tuple]:
     heading = (2, "Generalisation: world kinds, realism, moving obstacles")
     if prefix:  # the self-trained network's table, in the section "Beyond the paper"
         heading = (3, "The self-trained network in the generalisation table")
-        text = text.replace("Every controller", "The self-trained network (no shield)")
     return [
         ("h", *heading),
         ("p", text),

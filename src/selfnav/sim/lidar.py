@@ -328,15 +328,16 @@ def grid_candidates(
     # rough order (the ranges do not depend on it), and this is linear in the count.
     bins = int(4.0 * (reach + 1.0)) + 2
     count = np.zeros(bins + 1, dtype=np.int64)
+    binned = np.empty(m, dtype=np.int64)
     for a in range(m):
-        count[min(bins - 1, max(0, int(4.0 * (near[a] + 1.0)))) + 1] += 1
+        binned[a] = min(bins - 1, max(0, int(4.0 * (near[a] + 1.0))))
+        count[binned[a] + 1] += 1
     for b in range(bins):
         count[b + 1] += count[b]
     order = np.empty(m, dtype=np.int64)
     for a in range(m):
-        b = min(bins - 1, max(0, int(4.0 * (near[a] + 1.0))))
-        order[count[b]] = cand[a]
-        count[b] += 1
+        order[count[binned[a]]] = cand[a]
+        count[binned[a]] += 1
     return order
 
 

@@ -86,6 +86,8 @@ def test_stable_baselines3_trains_on_the_env():
     torch.set_num_threads(1)
     env = gym.make(selfnav.envs.ENV_ID, observation="image2", max_episode_steps=50)
     model = sb3.PPO("MlpPolicy", env, n_steps=64, batch_size=32, n_epochs=1, seed=0, verbose=0)
+    # SB3's default logger would make /tmp/SB3-<date>; a test leaves nothing behind.
+    model.set_logger(sb3.common.logger.Logger(folder=None, output_formats=[]))
     model.learn(total_timesteps=192)
     action, _ = model.predict(env.reset(seed=0)[0], deterministic=True)
     assert env.action_space.contains(int(action))

@@ -77,8 +77,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from selfnav.reproduce import get_profile, reproduce
-    from selfnav.reproduce.profiles import parse_setting
+    from selfnav.reproduce.profiles import get_profile, parse_setting
 
     check_output_dir(args.out)
     overrides = dict(parse_setting(s) for s in args.set)
@@ -90,6 +89,12 @@ def run(args: argparse.Namespace) -> int:
         if args.workers
         else max(1, min(2, os.cpu_count() or 1))
     )
+    # The workers' fork server imports torch while this process imports the pipeline.
+    from selfnav.reproduce.runner import start_workers
+
+    start_workers(args.backend, workers)
+    from selfnav.reproduce.pipeline import reproduce
+
     command = "selfnav " + " ".join(sys.argv[1:]) if sys.argv[1:2] == ["reproduce"] else ""
     outcome = reproduce(
         profile,

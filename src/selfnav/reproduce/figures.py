@@ -7,6 +7,8 @@ points as red crosses where it gives numbers.
 
 from __future__ import annotations
 
+import threading
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -14,8 +16,8 @@ import numpy as np
 
 from selfnav.evaluation.rollout import Trajectory
 from selfnav.reproduce.paper import paper_row
-from selfnav.reproduce.plan import Plan
-from selfnav.reproduce.runner import StepCache
+from selfnav.reproduce.plan import Plan, Row
+from selfnav.reproduce.runner import Step, StepCache
 from selfnav.reproduce.step_kinds import MODEL_DIR, TRAJECTORY_FILE, world_for
 from selfnav.viz.plots import (
     arena_figure,
@@ -58,13 +60,18 @@ def fig_a1_arena(plan: Plan, path: Path) -> Path:
     return save_png(fig, path)
 
 
+def _a2_row(plan: Plan) -> Row:
+    """Figure A2's row: the 30 % training-bias network (the nearest bias if not run)."""
+    biases = [r for r in plan.rows if r.experiment == "training_bias" and r.models]
+    unsup = [r for r in biases if r.settings.get("training_set") == "biased"]
+    return min(unsup or biases, key=lambda r: abs(r.settings.get("bias_percent", 30) - 30))
+
+
 def fig_a2_training(plan: Plan, cache: StepCache, path: Path) -> Path:
     """Training curves of the 30 % training-bias network (the nearest bias if not run)."""
     from selfnav.model.training import read_curves_csv
 
-    biases = [r for r in plan.rows if r.experiment == "training_bias" and r.models]
-    unsup = [r for r in biases if r.settings.get("training_set") == "biased"]
-    row = min(unsup or biases, key=lambda r: abs(r.settings.get("bias_percent", 30) - 30))
+    row = _a2_row(plan)
     model = cache.path(row.models[0]) / MODEL_DIR
     curves = read_curves_csv(model / "curves.csv")
     return plot_curves(curves, path, title=f"Figure A2: training progress, {row.label}")
@@ -150,21 +157,26 @@ def fig5_output_bias(results: dict[str, Any], path: Path) -> Path:
     )
 
 
+def _fig6_panels(plan: Plan) -> list[tuple[Row, list[Step]]]:
+    """Figure 6's rows, each with the run it draws (seed 0 on the training world)."""
+    wanted = ["training_bias/30", "output_bias/0.1", "supervised/2x67", "baseline/expert"]
+    rows = [r for r in (plan.row(i) for i in wanted) if r is not None] or plan.rows[:4]
+    return [(r, [s for s in r.evaluations if s.config["world"] == 0][:1]) for r in rows]
+
+
 def fig6_trajectories(plan: Plan, cache: StepCache, path: Path) -> Path:
     """Seed 0's path on the training world: both approaches, supervised, expert.
 
     One seed per panel: over 9,999 decisions more than one path hides the arena.
     """
     world = world_for(plan.profile.world_seed)
-    wanted = ["training_bias/30", "output_bias/0.1", "supervised/2x67", "baseline/expert"]
-    rows = [r for r in (plan.row(i) for i in wanted) if r is not None] or plan.rows[:4]
-    fig = new_figure((3.0 * len(rows), 12))
-    for i, row in enumerate(rows):
-        ax = fig.add_subplot(1, len(rows), i + 1)
+    panels = _fig6_panels(plan)
+    fig = new_figure((3.0 * len(panels), 12))
+    for i, (row, runs) in enumerate(panels):
+        ax = fig.add_subplot(1, len(panels), i + 1)
         draw_arena(ax, world)
-        runs = [s for s in row.evaluations if s.config["world"] == 0]
         colours = ("tab:blue", "tab:red", "tab:green", "tab:purple", "tab:orange")
-        for k, step in enumerate(runs[:1]):
+        for k, step in enumerate(runs):
             traj = Trajectory.load(cache.path(step) / TRAJECTORY_FILE)
             draw_path(
                 ax, traj.path_pieces(), colours[k % len(colours)], f"seed {step.config['seed']}"
@@ -177,13 +189,92 @@ def fig6_trajectories(plan: Plan, cache: StepCache, path: Path) -> Path:
     return save_png(fig, path, dpi=110)
 
 
-def write_figures(plan: Plan, cache: StepCache, results: dict[str, Any], out: Path) -> dict:
-    """Every figure into ``out``; returns ``{figure: path}``."""
-    return {
-        "fig2": fig2_images(plan, out / FIGURES["fig2"]),
-        "fig4": fig4_training_bias(results, out / FIGURES["fig4"]),
-        "fig5": fig5_output_bias(results, out / FIGURES["fig5"]),
-        "fig6": fig6_trajectories(plan, cache, out / FIGURES["fig6"]),
-        "figA1": fig_a1_arena(plan, out / FIGURES["figA1"]),
-        "figA2": fig_a2_training(plan, cache, out / FIGURES["figA2"]),
+def write_figures(
+    plan: Plan,
+    cache: StepCache,
+    results: dict[str, Any],
+    out: Path,
+    drawn: dict[str, Path] | None = None,
+) -> dict:
+    """Every figure into ``out`` but those already ``drawn`` (by :class:`EarlyFigures`);
+    returns ``{figure: path}`` of all six."""
+    late = {
+        "fig2": lambda path: fig2_images(plan, path),
+        "fig4": lambda path: fig4_training_bias(results, path),
+        "fig5": lambda path: fig5_output_bias(results, path),
+        "fig6": lambda path: fig6_trajectories(plan, cache, path),
+        "figA1": lambda path: fig_a1_arena(plan, path),
+        "figA2": lambda path: fig_a2_training(plan, cache, path),
     }
+    files = dict(drawn or {})
+    for name, draw in late.items():
+        if name not in files:
+            files[name] = draw(out / FIGURES[name])
+    return {name: files[name] for name in FIGURES}
+
+
+class EarlyFigures:
+    """The figures that need no results, drawn in a thread while the steps run.
+
+    Figures 2 and A1 need only the world, A2 one network's curves, 6 four runs'
+    paths: drawn as soon as their steps are done (:meth:`step_done`), they run
+    beside the workers instead of after the last step, when the main process
+    would draw them with the other core idle. Figures 4 and 5 need every row's
+    results and are left to :func:`write_figures`. One thread draws at a time
+    (matplotlib is not thread-safe): the caller draws nothing before :meth:`finish`.
+    """
+
+    def __init__(self, plan: Plan, cache: StepCache, out: Path) -> None:
+        self._waits: list[tuple[str, set[str], Callable[[Path], Path]]] = [
+            ("fig2", set(), lambda path: fig2_images(plan, path)),
+            ("figA1", set(), lambda path: fig_a1_arena(plan, path)),
+            (
+                "figA2",
+                {_a2_row(plan).models[0].key},
+                lambda path: fig_a2_training(plan, cache, path),
+            ),
+            (
+                "fig6",
+                {s.key for _, runs in _fig6_panels(plan) for s in runs},
+                lambda path: fig6_trajectories(plan, cache, path),
+            ),
+        ]
+        self._out = out
+        self._done: set[str] = set()
+        self._stopping = False
+        self._ready = threading.Condition()
+        self._error: BaseException | None = None
+        self.files: dict[str, Path] = {}
+        self._thread = threading.Thread(target=self._draw, name="selfnav-figures", daemon=True)
+        self._thread.start()
+
+    def step_done(self, step: Step) -> None:
+        """``step`` is in the cache (ran or reused): the figures waiting on it may draw."""
+        with self._ready:
+            self._done.add(step.key)
+            self._ready.notify()
+
+    def finish(self) -> dict[str, Path]:
+        """Stop waiting for steps and return what was drawn (the thread's error, if any)."""
+        with self._ready:
+            self._stopping = True
+            self._ready.notify()
+        self._thread.join()
+        if self._error is not None:
+            raise self._error
+        return dict(self.files)
+
+    def _draw(self) -> None:
+        try:
+            for name, needs, draw in self._waits:
+                if not self._wait_for(needs):
+                    return
+                self.files[name] = draw(self._out / FIGURES[name])
+        except BaseException as exc:  # re-raised by finish, in the caller's thread
+            self._error = exc
+
+    def _wait_for(self, needs: set[str]) -> bool:
+        """Wait until every step of ``needs`` is done (``True``) or :meth:`finish` is called."""
+        with self._ready:
+            self._ready.wait_for(lambda: needs <= self._done or self._stopping)
+            return needs <= self._done

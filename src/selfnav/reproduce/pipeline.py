@@ -17,17 +17,16 @@ from typing import Any
 
 from selfnav import atomic
 from selfnav.executors import BACKENDS, import_ray, ray_connection
-from selfnav.pools import expect_workers
 from selfnav.reproduce.beyond import beyond_results, write_beyond
 from selfnav.reproduce.beyond import blocks as beyond_blocks
 from selfnav.reproduce.beyond_plan import BUDGETS, BeyondBudget, beyond_plan
 from selfnav.reproduce.beyond_steps import TASKS as BEYOND_TASKS
-from selfnav.reproduce.figures import write_figures
+from selfnav.reproduce.figures import EarlyFigures, write_figures
 from selfnav.reproduce.plan import Plan, plan
 from selfnav.reproduce.profiles import ReproduceProfile
 from selfnav.reproduce.report import write_report
 from selfnav.reproduce.results import collect_results, write_json
-from selfnav.reproduce.runner import WORKER_IMPORTS, Runner, RunStats, Task
+from selfnav.reproduce.runner import Runner, RunStats, Task, start_workers
 from selfnav.reproduce.step_kinds import BATCHES, TASKS
 from selfnav.reproduce.suite_step import publish, report_blocks, suite_task
 
@@ -89,8 +88,7 @@ def reproduce(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     the_plan = plan(profile)
-    # Collection starts the one fork server; the step workers that come after fork from it.
-    expect_workers(WORKER_IMPORTS)
+    start_workers(backend, workers)
     runner = Runner(
         out / CACHE_DIR,
         {**TASKS, "suite": suite_task},
@@ -104,10 +102,10 @@ def reproduce(
     )
     # One Ray connection serves every step (collection's chunks too), both sections.
     with ray_connection(address) if backend == "ray" else contextlib.nullcontext():
-        stats = runner.run([s for s in the_plan.steps() if s not in the_plan.extra])
+        stats, drawn = _run_paper(the_plan, runner, out)
         results = collect_results(the_plan, runner.cache)
         files: dict[str, Path] = {"results": write_json(results, out / "results.json")}
-        files.update(write_figures(the_plan, runner.cache, results, out))
+        files.update(write_figures(the_plan, runner.cache, results, out, drawn))
         seconds = time.perf_counter() - started
         # The generalisation table, timed apart: its own files (results.json holds the
         # paper's only).
@@ -158,6 +156,18 @@ def reproduce(
         time.perf_counter() - started,
         None if section is None else section[0],
     )
+
+
+def _run_paper(the_plan: Plan, runner: Runner, out: Path) -> tuple[RunStats, dict[str, Path]]:
+    """The paper's steps, with the figures that need no results drawn beside them."""
+    figures = EarlyFigures(the_plan, runner.cache, out)
+    runner.on_step = figures.step_done
+    try:
+        stats = runner.run([s for s in the_plan.steps() if s not in the_plan.extra])
+    finally:
+        runner.on_step = None
+        drawn = figures.finish()
+    return stats, drawn
 
 
 def _beyond(

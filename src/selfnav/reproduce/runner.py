@@ -53,6 +53,7 @@ from selfnav.executors import (
     unpack_directory,
 )
 from selfnav.model.kernels import TRAINING_IMPORTS
+from selfnav.pools import expect_workers, start_server
 
 #: Bump to invalidate every cached step (a change in what a step writes).
 CACHE_VERSION = 1
@@ -74,6 +75,21 @@ Batching = tuple[BatchTask, Callable[[dict[str, Any]], str | None]]
 #: What the step workers import before their first step (a fork server does it once),
 #: and collection's kernels compiled there too (:mod:`selfnav.reproduce.warm`).
 WORKER_IMPORTS = ("selfnav.reproduce.step_kinds", *TRAINING_IMPORTS, "selfnav.reproduce.warm")
+
+
+def start_workers(backend: str, workers: int) -> None:
+    """Have the one fork server import what the step workers need (collection's pool,
+    the first, starts it; the step workers after it fork from it), and start it now
+    where pools will run, so its imports overlap this process's planning."""
+    if backend == "local" and workers > 1:
+        start_server(WORKER_IMPORTS)
+    else:
+        expect_workers(WORKER_IMPORTS)
+
+
+#: A step's work against an evaluation run's, for the order steps start in: a network
+#: costs tens of seconds where a run costs about one.
+KIND_COST = {"train": 10.0}
 #: Most steps in one batch (a training batch of 6 paper networks holds ~300 MB).
 BATCH_SIZE = 6
 
@@ -327,6 +343,34 @@ def _ordered(steps: Iterable[Step]) -> list[Step]:
     return list(seen.values())
 
 
+def _longest_path_first(units: list[list[Step]]) -> list[list[Step]]:
+    """``units`` by the estimated work on the longest chain each one starts, longest first.
+
+    Ready units go to the workers in this order, so the long chains (a training
+    batch and the evaluations waiting on it) start first and the short units
+    fill in around them, instead of a long one starting last and running alone
+    at the end. A step's work is guessed from its kind (:data:`KIND_COST`); the
+    order only decides when a unit runs, never what it computes.
+    """
+    unit_of = {s.key: i for i, unit in enumerate(units) for s in unit}
+    after: dict[int, set[int]] = {i: set() for i in range(len(units))}
+    for i, unit in enumerate(units):
+        for s in unit:
+            for d in s.deps:
+                if d.key in unit_of and unit_of[d.key] != i:
+                    after[unit_of[d.key]].add(i)
+    chain: dict[int, float] = {}
+
+    def length(i: int) -> float:
+        if i not in chain:
+            own = sum(KIND_COST.get(s.kind, 1.0) for s in units[i])
+            chain[i] = own + max((length(j) for j in after[i]), default=0.0)
+        return chain[i]
+
+    order = sorted(range(len(units)), key=lambda i: -length(i))
+    return [units[i] for i in order]
+
+
 class Runner:
     """Runs steps that are not in the cache, in dependency order, on worker processes or Ray.
 
@@ -342,6 +386,10 @@ class Runner:
         backend: ``local`` processes, or ``ray``: every non-inline step (or batch) a
             Ray task (any step kind: a task is a plain function of picklable arguments).
         address: the Ray cluster (``None``: ``RAY_ADDRESS``, else a local Ray).
+
+    Attributes:
+        on_step: called (in this process) with each step once it is in the cache,
+            ran or reused, for work that can start as soon as its steps are done.
     """
 
     def __init__(
@@ -367,6 +415,7 @@ class Runner:
         self.echo = echo
         self.backend = backend
         self.address = address
+        self.on_step: Callable[[Step], None] | None = None
 
     def _record(self, what: str, step: Step, seconds: float = 0.0, note: str = "") -> None:
         stamp = datetime.now(timezone.utc).isoformat(timespec="seconds")
@@ -436,7 +485,7 @@ class Runner:
             count = max(self.workers, math.ceil(len(members) / BATCH_SIZE))
             size = math.ceil(len(members) / count)
             units.extend(members[i : i + size] for i in range(0, len(members), size))
-        return units + alone
+        return _longest_path_first(units + alone)
 
     @contextlib.contextmanager
     def _locked(self):
@@ -470,6 +519,7 @@ class Runner:
                     if problem is None:
                         stats.reused.append(s)
                         self._record("reused", s)
+                        self._settled(s)
                         continue
                     self._record("repaired", s, note=f"failed verification, recomputing: {problem}")
                     stats.repaired.append(s)
@@ -498,6 +548,11 @@ class Runner:
         stats.ran.append(step)
         stats.step_seconds[step.key] = float(info["seconds"])
         self._record("ran", step, float(info["seconds"]))
+        self._settled(step)
+
+    def _settled(self, step: Step) -> None:
+        if self.on_step is not None:
+            self.on_step(step)
 
     def _submit(self, unit: list[Step], pool: Executor, shipped: dict[str, Any]) -> Future:
         """Start ``unit`` on ``pool``; on Ray its inputs travel packed (stored once each)."""

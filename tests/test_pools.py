@@ -53,3 +53,24 @@ def test_reproduce_warm_compiles_both_collection_modes_kernels():
     from selfnav.controllers.expert import plan
 
     assert _walk.signatures and plan.signatures
+
+
+STARTED = textwrap.dedent(
+    """
+    from multiprocessing import forkserver
+    from selfnav.pools import process_pool, start_server
+
+    start_server(["colorsys"])
+    print(forkserver._forkserver._forkserver_pid is not None)  # running before any pool
+    ask = "'colorsys' in __import__('sys').modules"
+    with process_pool(1, preload=["wave"]) as pool:
+        print(pool.submit(eval, ask).result())
+    """
+)
+
+
+def test_start_server_starts_the_fork_server_at_once_with_its_modules():
+    out = subprocess.run(
+        [sys.executable, "-c", STARTED], capture_output=True, text=True, check=True, timeout=120
+    ).stdout.splitlines()
+    assert out == ["True", "True"]

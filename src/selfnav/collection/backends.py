@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable
 from concurrent.futures import FIRST_EXCEPTION, Future, wait
 from pathlib import Path
@@ -19,6 +20,9 @@ from selfnav.sim.world import World
 
 #: Called with each finished chunk's stats and its shard's manifest entry.
 Finished = Callable[[dict[str, Any], ShardEntry], None]
+#: How long this process waits for the pool's workers before running a chunk itself
+#: (forking from a ready server takes milliseconds).
+_FIRST_WAIT_S = 0.25
 
 
 def run_local(
@@ -30,9 +34,51 @@ def run_local(
     workers: int,
     finished: Finished,
 ) -> None:
-    """Run chunks ``todo`` on ``workers`` local processes; each writes its own shard."""
+    """Run chunks ``todo`` on ``workers`` local processes; each writes its own shard.
+
+    The first submission blocks until the pool's workers are forked, which waits for
+    the fork server's imports (seconds, where it also imports torch for later pools).
+    A thread submits the chunks from the front of the list; until it gets through
+    its first, this process runs chunks itself from the back: the same shards
+    (a chunk's records never depend on who runs it), while a core would be idle.
+    """
+    left = list(todo)
+    lock = threading.Lock()
+    up = threading.Event()
+    pending: set[Future] = set()
+    failed: list[BaseException] = []
+
+    def take(front: bool) -> int | None:
+        with lock:
+            return (left.pop(0) if front else left.pop()) if left else None
+
     with process_pool(workers, preload=["selfnav.collection.chunks"]) as pool:
-        pending = {pool.submit(write_chunk, out, world, config, i, robot) for i in todo}
+
+        def feed() -> None:
+            try:
+                while (index := take(front=True)) is not None:
+                    pending.add(pool.submit(write_chunk, out, world, config, index, robot))
+                    up.set()
+            except BaseException as exc:  # re-raised below, in this process's thread
+                failed.append(exc)
+            finally:
+                up.set()
+
+        feeder = threading.Thread(target=feed, name="selfnav-chunks", daemon=True)
+        feeder.start()
+        try:
+            while not up.wait(_FIRST_WAIT_S) and (index := take(front=False)) is not None:
+                finished(*write_chunk(out, world, config, index, robot))
+            feeder.join()
+            if failed:
+                raise failed[0]
+        except BaseException:
+            with lock:  # stop feeding, and cancel what has not started
+                left.clear()
+            feeder.join()
+            for future in pending:
+                future.cancel()
+            raise
         _drain(pending, lambda result: finished(*result))
 
 

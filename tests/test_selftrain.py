@@ -132,7 +132,8 @@ def test_selftrain_cli_writes_a_loadable_exportable_model(tmp_path, capsys):
     for phase in ("round 0 data", "round 1 training", "round 1 evaluation"):
         assert timings[f"{phase} s"] >= 0 and timings[f"{phase} cpu s"] > 0
     assert timings["total cpu s (this invocation)"] > 0
-    assert load_model(out).spec.heads == "multilabel"
+    spec = load_model(out).spec
+    assert spec.heads == "multilabel" and spec.downsampling == "min"  # the profiles'
     assert load_controller(str(out)).decide(np.full(667, np.inf), 0.0) is not None
     assert main(["export", str(out), "--onnx", str(tmp_path / "m.onnx")]) == 0
     # The run is in place: a second start without --resume is refused in one line.
@@ -198,3 +199,19 @@ def test_the_round_kept_is_the_best_on_the_validation_world():
     assert best_round([r(0.9, 0.99, 0.9), r(1.0, 1.0, 0.96), r(0.94, 0.9996, 0.963)]) == 1
     assert best_round([r(1.0, 1.0, 0.95), r(1.0, 1.0, 0.95)]) == 1  # a tie: the later round
     assert best_round([r(None, 1.0, 0.5), r(0.5, 0.9, 0.4)]) == 1  # no finished traverse: 0
+
+
+def test_driving_shows_the_policy_the_images_its_model_reads():
+    world = World.generate(seed=7)
+    seen = []
+
+    def policy(images):
+        seen.append(images.copy())
+        return np.ones(len(images), dtype=np.int8)
+
+    visits = drive(world, policy, 64, np.random.default_rng(0), downsampling="min", epsilon=0.0)
+    want = scan_to_image(visits.ranges, visits.bearings_deg, 0.0, rows=2, downsampling="min")
+    assert np.array_equal(np.concatenate(seen), want)
+    assert not np.array_equal(want, scan_to_image(visits.ranges, visits.bearings_deg, 0.0))
+    with pytest.raises(ValueError, match="downsampling"):
+        _tiny(downsampling="max")

@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
+from selfnav.data.images import Downsample
 from selfnav.model.spec import DecisionRule
 from selfnav.model.training import TrainConfig
 from selfnav.sim.layouts import KINDS, check_kinds
@@ -41,6 +42,9 @@ class SelfTrainConfig:
         horizon: ``H`` of the branching labels.
         seed: seeds worlds, driving and training.
         image: ``2x67`` (compass row and lidar) or ``1x67``.
+        downsampling: how the image's 67 pixels take the 667 beams: ``stride`` (every
+            10th, the paper's) or ``min`` (the nearest of each 10, so a door jamb or a
+            desk corner between two sampled beams still shows).
         worlds_per_round: generated worlds per round (one chunk each), layout kinds
             in turn from ``layouts`` (one of each of :data:`TRAINING_KINDS` by default).
         states_per_world: decisions driven (and labelled) in each.
@@ -61,6 +65,7 @@ class SelfTrainConfig:
     horizon: int = 5
     seed: int = 0
     image: str = "2x67"
+    downsampling: Downsample = "stride"
     worlds_per_round: int = len(TRAINING_KINDS)
     states_per_world: int = 12_000
     layouts: tuple[str, ...] = TRAINING_KINDS
@@ -94,6 +99,8 @@ class SelfTrainConfig:
             raise ValueError(f"epsilon must be in 0..1, got {self.epsilon}")
         if self.image not in ("1x67", "2x67"):
             raise ValueError(f"image must be 1x67 or 2x67, got {self.image!r}")
+        if self.downsampling not in ("stride", "min"):
+            raise ValueError(f"downsampling must be stride or min, got {self.downsampling!r}")
         if self.eval_seeds < 1 or self.eval_decisions < 1:
             raise ValueError("eval_seeds and eval_decisions must be >= 1")
 
@@ -118,18 +125,30 @@ class SelfTrainConfig:
 #: arena's kept (BENCHMARKS.md, "Self-training"), for 40-60 % more CPU.
 _HORIZON = 7
 
+#: The profiles' training: the network was under-trained at 5 epochs and 2 a later round.
+#: Eight epochs on the same records, fresh, took unseen offices' finished traverses
+#: from 333 to 453 in 20 runs (direction 39 -> 52 %) and the corridors' direction from
+#: 79 to 83 %; the nearest beam of each ten (``min``) instead of every tenth took them
+#: from 41.5 to 45.3 % success at 3 epochs (BENCHMARKS.md, "Self-training").
+_TRAIN = TrainConfig(
+    learning_rate=2e-3, epochs=8, batch_size=256, optimizer="adam", validation_fraction=0.1
+)
+_WARM_EPOCHS = 5
+
 PROFILES = {
     "quick": SelfTrainConfig(
         rounds=2,
         horizon=_HORIZON,
+        downsampling="min",
         states_per_world=6_400,
-        train=TrainConfig(
-            learning_rate=2e-3, epochs=5, batch_size=256, optimizer="adam", validation_fraction=0.1
-        ),
+        train=_TRAIN,
+        warm_epochs=_WARM_EPOCHS,
         eval_seeds=2,
         eval_decisions=2000,
     ),
-    "full": SelfTrainConfig(horizon=_HORIZON),
+    "full": SelfTrainConfig(
+        horizon=_HORIZON, downsampling="min", train=_TRAIN, warm_epochs=_WARM_EPOCHS
+    ),
 }
 
 

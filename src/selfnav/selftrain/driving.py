@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from selfnav.data.images import scan_to_image
+from selfnav.data.images import Downsample, scan_to_image
 from selfnav.frames import yaw_to_bearing_deg
 from selfnav.sim.compiled import Arena, at_goal, fits, random_reset
 from selfnav.sim.simulator import Simulator
@@ -80,6 +80,7 @@ def drive(
     rng: np.random.Generator,
     *,
     rows: int = 2,
+    downsampling: Downsample = "stride",
     robots: int = 32,
     epsilon: float = 0.05,
     starts: str = "zones",
@@ -94,6 +95,7 @@ def drive(
         states: decisions to take in all.
         rng: the only source of randomness.
         rows: image rows the policy reads (1 or 2).
+        downsampling: how those images take 67 of the beams (the policy's own way).
         robots: robots driven side by side.
         epsilon: share of moves replaced by random ones.
         starts: ``zones`` or ``anywhere`` (see the module docstring).
@@ -123,7 +125,7 @@ def drive(
         if policy is None:
             decisions = rng.integers(1, 4, size=k)
         else:
-            images = scan_to_image(ranges, bearings, goal_bearing_deg, rows=rows)
+            images = scan_to_image(ranges, bearings, goal_bearing_deg, rows, downsampling)
             decisions = np.asarray(policy(images), dtype=np.int64)
             explore = rng.random(k) < epsilon
             decisions = np.where(explore, rng.integers(1, 4, size=k), decisions)

@@ -91,6 +91,7 @@ def label_chunk(
             config.states_per_world,
             rng,
             rows=rows,
+            downsampling=config.downsampling,
             starts="anywhere",
             max_episode=config.random_episode,
         )
@@ -104,6 +105,7 @@ def label_chunk(
             config.states_per_world,
             rng,
             rows=rows,
+            downsampling=config.downsampling,
             epsilon=config.epsilon,
             starts=config.policy_starts,
         )
@@ -198,7 +200,8 @@ def _training_set(out: Path, upto: int, config: SelfTrainConfig) -> LabelledSet:
     parts = []
     for k in range(upto + 1):
         for _, table in records.iter_shards(out / "data" / f"round-{k:02d}"):
-            parts.append(labelled_set(table, rows=int(config.image[0]), seed=0))
+            rows = int(config.image[0])
+            parts.append(labelled_set(table, rows, config.downsampling, seed=0))
     images = np.concatenate([p.images for p in parts])
     safe = np.concatenate([p.safe for p in parts])
     regret = np.concatenate([p.regret_m for p in parts])
@@ -345,7 +348,9 @@ def _selftrain(
     from selfnav.model.training import train, write_curves_csv
 
     _check_or_write_config(out, config, resume)
-    spec = ModelSpec.from_image_type(config.image, heads="multilabel")
+    spec = ModelSpec.from_image_type(
+        config.image, heads="multilabel", downsampling=config.downsampling
+    )
     timings: dict[str, float] = {}
     rounds: list[dict[str, Any]] = []
     started = time.perf_counter()

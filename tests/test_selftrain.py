@@ -132,8 +132,7 @@ def test_selftrain_cli_writes_a_loadable_exportable_model(tmp_path, capsys):
     for phase in ("round 0 data", "round 1 training", "round 1 evaluation"):
         assert timings[f"{phase} s"] >= 0 and timings[f"{phase} cpu s"] > 0
     assert timings["total cpu s (this invocation)"] > 0
-    spec = load_model(out).spec
-    assert spec.heads == "multilabel" and spec.downsampling == "min"  # the profiles'
+    assert load_model(out).spec.heads == "multilabel"
     assert load_controller(str(out)).decide(np.full(667, np.inf), 0.0) is not None
     assert main(["export", str(out), "--onnx", str(tmp_path / "m.onnx")]) == 0
     # The run is in place: a second start without --resume is refused in one line.
@@ -215,3 +214,9 @@ def test_driving_shows_the_policy_the_images_its_model_reads():
     assert not np.array_equal(want, scan_to_image(visits.ranges, visits.bearings_deg, 0.0))
     with pytest.raises(ValueError, match="downsampling"):
         _tiny(downsampling="max")
+
+
+def test_a_min_downsampling_run_trains_and_keeps_a_min_model(tmp_path):
+    selftrain(tmp_path / "m", _tiny(rounds=1, downsampling="min"), workers=1)
+    assert load_model(tmp_path / "m").spec.downsampling == "min"
+    assert CNNController(tmp_path / "m").spec.downsampling == "min"

@@ -43,8 +43,9 @@ class SelfTrainConfig:
         seed: seeds worlds, driving and training.
         image: ``2x67`` (compass row and lidar) or ``1x67``.
         downsampling: how the image's 67 pixels take the 667 beams: ``stride`` (every
-            10th, the paper's) or ``min`` (the nearest of each 10, so a door jamb or a
-            desk corner between two sampled beams still shows).
+            10th, the paper's and the profiles') or ``min`` (the nearest of each 10, so
+            a door jamb or a desk corner between two sampled beams still shows; better
+            offices at equal training, not yet in a full run: BENCHMARKS.md).
         worlds_per_round: generated worlds per round (one chunk each), layout kinds
             in turn from ``layouts`` (one of each of :data:`TRAINING_KINDS` by default).
         states_per_world: decisions driven (and labelled) in each.
@@ -111,6 +112,8 @@ class SelfTrainConfig:
     def to_dict(self) -> dict[str, Any]:
         out = asdict(self)
         out["layouts"] = list(self.layouts)
+        if self.downsampling == "stride":  # only when set: older runs keep their config
+            del out["downsampling"]  # (``--resume``, reproduce's cached steps)
         return out
 
     def world_of(self, round_index: int, world_index: int) -> tuple[str, int]:
@@ -125,30 +128,18 @@ class SelfTrainConfig:
 #: arena's kept (BENCHMARKS.md, "Self-training"), for 40-60 % more CPU.
 _HORIZON = 7
 
-#: The profiles' training: the network was under-trained at 5 epochs and 2 a later round.
-#: Eight epochs on the same records, fresh, took unseen offices' finished traverses
-#: from 333 to 453 in 20 runs (direction 39 -> 52 %) and the corridors' direction from
-#: 79 to 83 %; the nearest beam of each ten (``min``) instead of every tenth took them
-#: from 41.5 to 45.3 % success at 3 epochs (BENCHMARKS.md, "Self-training").
-_TRAIN = TrainConfig(
-    learning_rate=2e-3, epochs=8, batch_size=256, optimizer="adam", validation_fraction=0.1
-)
-_WARM_EPOCHS = 5
-
 PROFILES = {
     "quick": SelfTrainConfig(
         rounds=2,
         horizon=_HORIZON,
-        downsampling="min",
         states_per_world=6_400,
-        train=_TRAIN,
-        warm_epochs=_WARM_EPOCHS,
+        train=TrainConfig(
+            learning_rate=2e-3, epochs=5, batch_size=256, optimizer="adam", validation_fraction=0.1
+        ),
         eval_seeds=2,
         eval_decisions=2000,
     ),
-    "full": SelfTrainConfig(
-        horizon=_HORIZON, downsampling="min", train=_TRAIN, warm_epochs=_WARM_EPOCHS
-    ),
+    "full": SelfTrainConfig(horizon=_HORIZON),
 }
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
+from selfnav.data.images import Downsample
 from selfnav.model.spec import DecisionRule
 from selfnav.model.training import TrainConfig
 from selfnav.sim.layouts import KINDS, check_kinds
@@ -41,6 +42,10 @@ class SelfTrainConfig:
         horizon: ``H`` of the branching labels.
         seed: seeds worlds, driving and training.
         image: ``2x67`` (compass row and lidar) or ``1x67``.
+        downsampling: how the image's 67 pixels take the 667 beams: ``stride`` (every
+            10th, the paper's and the profiles') or ``min`` (the nearest of each 10, so
+            a door jamb or a desk corner between two sampled beams still shows; better
+            offices at equal training, not yet in a full run: BENCHMARKS.md).
         worlds_per_round: generated worlds per round (one chunk each), layout kinds
             in turn from ``layouts`` (one of each of :data:`TRAINING_KINDS` by default).
         states_per_world: decisions driven (and labelled) in each.
@@ -61,6 +66,7 @@ class SelfTrainConfig:
     horizon: int = 5
     seed: int = 0
     image: str = "2x67"
+    downsampling: Downsample = "stride"
     worlds_per_round: int = len(TRAINING_KINDS)
     states_per_world: int = 12_000
     layouts: tuple[str, ...] = TRAINING_KINDS
@@ -94,6 +100,8 @@ class SelfTrainConfig:
             raise ValueError(f"epsilon must be in 0..1, got {self.epsilon}")
         if self.image not in ("1x67", "2x67"):
             raise ValueError(f"image must be 1x67 or 2x67, got {self.image!r}")
+        if self.downsampling not in ("stride", "min"):
+            raise ValueError(f"downsampling must be stride or min, got {self.downsampling!r}")
         if self.eval_seeds < 1 or self.eval_decisions < 1:
             raise ValueError("eval_seeds and eval_decisions must be >= 1")
 
@@ -104,6 +112,8 @@ class SelfTrainConfig:
     def to_dict(self) -> dict[str, Any]:
         out = asdict(self)
         out["layouts"] = list(self.layouts)
+        if self.downsampling == "stride":  # only when set: older runs keep their config
+            del out["downsampling"]  # (``--resume``, reproduce's cached steps)
         return out
 
     def world_of(self, round_index: int, world_index: int) -> tuple[str, int]:

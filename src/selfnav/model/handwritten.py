@@ -8,24 +8,36 @@ one does, and matrix products on skinny shapes (9 or 24 inputs, 8 or 16 outputs)
 that run at a few GFLOP/s. Here each layer is one numba loop over *batch-last* maps,
 ``(rows, width, channels, n)``: every innermost loop runs over the n images of the
 mini-batch, elementwise, so it vectorises without reordering any sum; a
-convolution skips the taps that meet its zero padding; batch norm, max pooling and
-ReLU are one pass each way (two more for the batch statistics), the pooling
-windows' argmax kept for the backward pass. Pooling comes before ReLU, as in the
-module (the same values and gradients); the conv biases stay parameters (batch
-norm cancels them in training, so their gradient is zero but for rounding).
-:class:`FlatSGD` is torch's SGD with momentum over one flat buffer a network.
+convolution skips the taps that meet its zero padding and sums each channel's
+values for batch norm's mean while its outputs are in cache; batch norm, max
+pooling and ReLU are one pass each way (one more for the batch variance), the
+pooling windows' argmax kept for the backward pass. Pooling comes before ReLU, as in
+the module (the same values and gradients); the conv biases stay parameters (batch
+norm cancels them in training, so their gradient is zero but for rounding). The
+loops read and write the parameters and gradients in torch's layout, in place.
+
+For the paper's softmax head a whole mini-batch is one compiled call,
+:meth:`HandwrittenStep.train_batch`: the batch gathered from the centred images,
+the forward pass, the softmax cross-entropy and its gradient, the backward pass;
+no torch on the step's path. :class:`FlatSGD` is torch's SGD with momentum over one
+flat buffer a network. A multi-label head keeps torch's loss between
+:meth:`HandwrittenStep.forward` and :meth:`HandwrittenStep.backward`.
 
 Determinism: every sum runs in an order these loops fix (a sum over the images is
 per image lane first, then the lanes folded in halves), in float32, compiled without
 ``fastmath``, so neither fused multiply-adds nor reassociation come in: the same
-values on any x86-64 CPU whatever its vector width, on one thread. The loss and its
-gradient with respect to the logits stay torch's (pinned by
-:mod:`selfnav.model.kernels`). The results differ from autograd's in the last bits
-(other summation orders), and through SGD beyond them: a network trained this way
-is the same network up to rounding, not bit for bit.
+values on any x86-64 CPU whatever its vector width, on one thread. The softmax
+cross-entropy runs in float64 with an exponential and a logarithm written here
+(basic IEEE operations in a fixed order, no libm whose last bits may differ by
+version or CPU), its gradient rounded once to float32. The results differ from
+autograd's in the last bits (other summation orders, another exponential), and
+through SGD beyond them: a network trained this way is the same network up to
+rounding, not bit for bit.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from numba import njit
@@ -53,14 +65,19 @@ def _lane_sum(part, row):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def _conv_forward(x, w, b, y):  # pragma: no cover - compiled
-    """'Same' convolution: x (rows, width, cin, n), w (kh, 3, cin, cout) -> y; cout even.
+def _conv_forward(x, w, b, y, sums):  # pragma: no cover - compiled
+    """'Same' convolution: x (rows, width, cin, n), w (cout, cin, kh, 3) -> y; cout even.
 
     Taps that meet the zero padding are skipped; two output channels share each load.
+    ``sums`` (cout, n) gets each channel's per-image sum over the map, in row order
+    (what batch norm's mean needs), while the outputs are in cache.
     """
     rows, width, cin, n = x.shape
-    kh, _, _, cout = w.shape
+    cout, _, kh, _ = w.shape
     ph = kh // 2
+    for o in range(cout):
+        for j in range(n):
+            sums[o, j] = 0.0
     for r in range(rows):
         for col in range(width):
             for o in range(0, cout, 2):
@@ -77,23 +94,26 @@ def _conv_forward(x, w, b, y):  # pragma: no cover - compiled
                         if cc < 0 or cc >= width:
                             continue
                         for c in range(cin):
-                            w0 = w[dr, dc, c, o]
-                            w1 = w[dr, dc, c, o + 1]
+                            w0 = w[o, c, dr, dc]
+                            w1 = w[o + 1, c, dr, dc]
                             for j in range(n):
                                 v = x[rr, cc, c, j]
                                 y[r, col, o, j] += w0 * v
                                 y[r, col, o + 1, j] += w1 * v
+                for j in range(n):
+                    sums[o, j] += y[r, col, o, j]
+                    sums[o + 1, j] += y[r, col, o + 1, j]
 
 
 @njit(cache=True, nogil=True)
 def _conv_weight_grad(x, dy, dw, db, part):  # pragma: no cover - compiled
-    """Gradients of the kernel dw (kh, 3, cin, cout) and bias db from dy (rows, width, cout, n).
+    """Gradients of the kernel dw (cout, cin, kh, 3) and bias db from dy (rows, width, cout, n).
 
     ``part`` (2, n) is work space: two output channels' sums per image, which share
     each load of the input.
     """
     rows, width, cin, n = x.shape
-    kh = dw.shape[0]
+    kh = dw.shape[2]
     cout = dy.shape[2]
     ph = kh // 2
     for o in range(0, cout, 2):  # outermost: the output channels' gradients stay in cache
@@ -115,8 +135,8 @@ def _conv_weight_grad(x, dy, dw, db, part):  # pragma: no cover - compiled
                                 v = x[rr, cc, c, j]
                                 part[0, j] += v * dy[r, col, o, j]
                                 part[1, j] += v * dy[r, col, o + 1, j]
-                    dw[dr, dc, c, o] = _lane_sum(part, 0)
-                    dw[dr, dc, c, o + 1] = _lane_sum(part, 1)
+                    dw[o, c, dr, dc] = _lane_sum(part, 0)
+                    dw[o + 1, c, dr, dc] = _lane_sum(part, 1)
     for o in range(cout):
         for j in range(n):
             part[0, j] = 0.0
@@ -129,9 +149,9 @@ def _conv_weight_grad(x, dy, dw, db, part):  # pragma: no cover - compiled
 
 @njit(cache=True, nogil=True)
 def _conv_input_grad(dy, w, dx):  # pragma: no cover - compiled
-    """Gradient of the input dx (rows, width, cin, n) from dy, w (kh, 3, cin, cout); cin even."""
+    """Gradient of the input dx (rows, width, cin, n) from dy, w (cout, cin, kh, 3); cin even."""
     rows, width, cin, n = dx.shape
-    kh, _, _, cout = w.shape
+    cout, _, kh, _ = w.shape
     ph = kh // 2
     for rr in range(rows):
         for cc in range(width):
@@ -148,8 +168,8 @@ def _conv_input_grad(dy, w, dx):  # pragma: no cover - compiled
                         if col < 0 or col >= width:
                             continue
                         for o in range(cout):
-                            w0 = w[dr, dc, c, o]
-                            w1 = w[dr, dc, c + 1, o]
+                            w0 = w[o, c, dr, dc]
+                            w1 = w[o, c + 1, dr, dc]
                             for j in range(n):
                                 g = dy[r, col, o, j]
                                 dx[rr, cc, c, j] += w0 * g
@@ -158,17 +178,30 @@ def _conv_input_grad(dy, w, dx):  # pragma: no cover - compiled
 
 @njit(cache=True, nogil=True)
 def _bn_pool_relu(
-    y, gamma, beta, running_mean, running_var, momentum, training, xhat, stats, out, index, part
+    y,
+    sums,
+    gamma,
+    beta,
+    running_mean,
+    running_var,
+    momentum,
+    training,
+    xhat,
+    stats,
+    out,
+    index,
+    part,
 ):  # pragma: no cover - compiled
     """Batch norm of y (rows, width, c, n) per channel, max pool, ReLU: into out.
 
-    The pooling window is what fits out's shape (2x2, 1x2 or 1x1: none), flooring
-    as the module does; ``index`` gets each window's argmax as ``u * columns + v``
-    (the first of equal values), ``xhat`` the normalised values, ``stats`` the
-    batch's [mean, biased variance, 1 / std] per channel; ``part`` is work space (2, n).
-    In training the batch's statistics normalise, and the running mean and variance
-    move towards its mean and unbiased variance by ``momentum``, as torch's batch
-    norm does; otherwise the running ones normalise.
+    ``sums`` (c, n, destroyed) holds each channel's per-image sums of y, from
+    :func:`_conv_forward`. The pooling window is what fits out's shape (2x2, 1x2 or
+    1x1: none), flooring as the module does; ``index`` gets each window's argmax as
+    ``u * columns + v`` (the first of equal values), ``xhat`` the normalised values,
+    ``stats`` the batch's [mean, biased variance, 1 / std] per channel; ``part`` is
+    work space (2, n). In training the batch's statistics normalise, and the running
+    mean and variance move towards its mean and unbiased variance by ``momentum``, as
+    torch's batch norm does; otherwise the running ones normalise.
     """
     rows, width, c, n = y.shape
     ro, wo = out.shape[0], out.shape[1]
@@ -177,13 +210,7 @@ def _bn_pool_relu(
     count = np.float32(rows * width * n)
     for k in range(c):
         if training:
-            for j in range(n):
-                part[0, j] = 0.0
-            for r in range(rows):
-                for col in range(width):
-                    for j in range(n):
-                        part[0, j] += y[r, col, k, j]
-            mean = _lane_sum(part, 0) / count
+            mean = _lane_sum(sums, k) / count
             for j in range(n):
                 part[0, j] = 0.0
             for r in range(rows):
@@ -348,6 +375,141 @@ def _fc_grad(a, w, g, dw, db, da, part):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
+def _forward(x, net, maps, momentum, training):  # pragma: no cover - compiled
+    """The three conv blocks and the fc layer on x (rows, width, 1, n) into maps' logits.
+
+    ``net``: (conv weights, conv biases, gammas, betas, running means, running
+    variances, fc weight, fc bias), a tuple of three per layer where it is per layer;
+    ``maps``: :meth:`HandwrittenStep._buffers_for`'s tuple.
+    """
+    weights, biases, gammas, betas, means, variances, fc_w, fc_b = net
+    ys, xhats, outs, indexes, stats, sums, _, part, logits, _, _ = maps
+    for i in range(3):
+        inp = x if i == 0 else outs[i - 1]
+        _conv_forward(inp, weights[i], biases[i], ys[i], sums[i])
+        _bn_pool_relu(
+            ys[i], sums[i], gammas[i], betas[i], means[i], variances[i], momentum, training,
+            xhats[i], stats[i], outs[i], indexes[i], part,
+        )  # fmt: skip
+    _fc_forward(outs[2], fc_w, fc_b, logits)
+
+
+@njit(cache=True, nogil=True)
+def _backward(x, net, maps, grads):  # pragma: no cover - compiled
+    """Every parameter's gradient into ``grads`` (laid out as ``net``'s parameters) from
+    maps' logit gradient, after :func:`_forward` in training mode; the conv outputs
+    become their gradients."""
+    weights, _, gammas, _, _, _, fc_w, _ = net
+    ys, xhats, outs, indexes, stats, _, dxs, part, _, grad_logits, input_grad = maps
+    d_weights, d_biases, d_gammas, d_betas, d_fc_w, d_fc_b = grads
+    _fc_grad(outs[2], fc_w, grad_logits, d_fc_w, d_fc_b, input_grad, part)
+    for i in range(2, -1, -1):
+        grad = input_grad if i == 2 else dxs[i + 1]
+        _bn_pool_relu_grad(
+            grad, outs[i], indexes[i], xhats[i], stats[i][2], gammas[i], ys[i], d_gammas[i],
+            d_betas[i], part,
+        )  # fmt: skip
+        inp = x if i == 0 else outs[i - 1]
+        _conv_weight_grad(inp, ys[i], d_weights[i], d_biases[i], part)
+        if i > 0:
+            _conv_input_grad(ys[i], weights[i], dxs[i])
+
+
+_LN2_HI = 6.93147180369123816490e-01  # ln 2 split so that k * _LN2_HI is exact
+_LN2_LO = 1.90821492927058770002e-10
+
+
+@njit(cache=True, nogil=True)
+def _exp(t):  # pragma: no cover - compiled
+    """exp(t) in float64 for t <= 0 by basic operations only: 2^k times a Taylor series
+    on |r| <= ln 2 / 2 (relative error below 1e-15), the same bits on every CPU."""
+    if t < -700.0:
+        return 0.0
+    k = math.floor(t / 0.6931471805599453 + 0.5)
+    r = (t - k * _LN2_HI) - k * _LN2_LO
+    term, s = 1.0, 1.0
+    for i in range(1, 15):
+        term = term * r / i
+        s += term
+    return math.ldexp(s, int(k))
+
+
+@njit(cache=True, nogil=True)
+def _log(s):  # pragma: no cover - compiled
+    """log(s) in float64 for s >= 1 by basic operations only: e * ln 2 plus
+    2 atanh((m - 1) / (m + 1)) of the mantissa m in [sqrt(1/2), sqrt(2))."""
+    m, e = math.frexp(s)
+    if m < 0.7071067811865476:
+        m, e = m * 2.0, e - 1
+    u = (m - 1.0) / (m + 1.0)
+    u2, term, total = u * u, u, 0.0
+    for i in range(1, 40, 2):
+        total += term / i
+        term *= u2
+    return e * 0.6931471805599453 + 2.0 * total
+
+
+@njit(cache=True, nogil=True)
+def _softmax_cross_entropy(logits, labels, grad, with_grad):  # pragma: no cover - compiled
+    """Summed cross-entropy (float64) of logits (k, n) against labels (n,), images right
+    (the first largest logit is the label's), and with_grad: d(mean loss)/d(logits) in grad."""
+    k, n = logits.shape
+    total = 0.0
+    right = 0
+    for j in range(n):
+        best = 0
+        for c in range(1, k):
+            if logits[c, j] > logits[best, j]:
+                best = c
+        top = np.float64(logits[best, j])
+        s = 0.0
+        for c in range(k):
+            s += _exp(np.float64(logits[c, j]) - top)
+        label = labels[j]
+        total += top + _log(s) - np.float64(logits[label, j])
+        if best == label:
+            right += 1
+        if with_grad:
+            for c in range(k):
+                p = _exp(np.float64(logits[c, j]) - top) / s
+                grad[c, j] = np.float32((p - (1.0 if c == label else 0.0)) / n)
+    return total, right
+
+
+@njit(cache=True, nogil=True)
+def _gather(images, labels, order, start, x, y):  # pragma: no cover - compiled
+    """Images ``order[start : start + n]`` of (N, rows, width) into x (rows, width, 1, n),
+    their labels into y."""
+    rows, width, _, n = x.shape
+    for j in range(n):
+        i = order[start + j]
+        y[j] = labels[i]
+        for r in range(rows):
+            for col in range(width):
+                x[r, col, 0, j] = images[i, r, col]
+
+
+@njit(cache=True, nogil=True)
+def _train_batch(
+    images, labels, order, start, net, maps, grads, x, y, momentum
+):  # pragma: no cover - compiled
+    """One softmax mini-batch: gather, forward, loss, backward; (summed loss, right)."""
+    _gather(images, labels, order, start, x, y)
+    _forward(x, net, maps, momentum, True)
+    total, right = _softmax_cross_entropy(maps[8], y, maps[9], True)
+    _backward(x, net, maps, grads)
+    return total, right
+
+
+@njit(cache=True, nogil=True)
+def _evaluate_batch(images, labels, order, start, net, maps, x, y):  # pragma: no cover - compiled
+    """Evaluation-mode loss (summed) and images right of ``order[start : start + n]``."""
+    _gather(images, labels, order, start, x, y)
+    _forward(x, net, maps, 0.0, False)
+    return _softmax_cross_entropy(maps[8], y, maps[9], False)
+
+
+@njit(cache=True, nogil=True)
 def _sgd(p, g, buf, lr, momentum, weight_decay, first):  # pragma: no cover - compiled
     """torch's SGD with momentum and L2 on flat buffers: d = g + wd * p, buf = m * buf + d
     (buf = d on the first step), p -= lr * buf."""
@@ -360,135 +522,135 @@ def _sgd(p, g, buf, lr, momentum, weight_decay, first):  # pragma: no cover - co
 
 
 class HandwrittenStep:
-    """One network's training-mode forward pass, keeping what its backward pass needs.
+    """One network's training step by the compiled loops.
 
     ``net`` is a :class:`~selfnav.model.torch_net.SelfNavCNN`. Its parameters are
     moved into one flat buffer (:attr:`values`; each parameter a view of it, so the
     module, its state dict and torch optimizers see them as before) and their
-    gradients into another (:attr:`grads`). :meth:`forward` returns the logits and
-    updates the running statistics as the module's training-mode forward does;
-    :meth:`backward` takes the loss's gradient with respect to those logits and
-    sets every parameter's ``.grad``, as ``loss.backward()`` through the module would.
+    gradients into another (:attr:`grads`, each parameter's ``.grad`` a view of it).
+    :meth:`train_batch` does a softmax mini-batch in one call; :meth:`forward` and
+    :meth:`backward` do the two passes around a loss computed elsewhere.
     """
 
     def __init__(self, net) -> None:
         import torch
 
-        spec = net.spec
-        w1, w2 = spec.pooled_widths()
         self.net = net
-        self.layers = [
-            (net.conv1, net.bn1, (spec.rows, spec.width), (1, w1)),
-            (net.conv2, net.bn2, (1, w1), (1, w2)),
-            (net.conv3, net.bn3, (1, w2), (1, w2)),
-        ]
+        bns = (net.bn1, net.bn2, net.bn3)
+        self.convs = (net.conv1, net.conv2, net.conv3)
+        self.momentum = float(bns[0].momentum)
         params = list(net.parameters())
         self.values = np.concatenate([p.detach().numpy().ravel() for p in params])
         self.grads = np.zeros_like(self.values)
-        self._grad_tensors = []
-        self._arrays: dict[int, np.ndarray] = {}  # id(parameter) -> its gradient's array
+        arrays: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # id(parameter) -> its arrays
         start = 0
         for p in params:
             end = start + p.numel()
-            p.data = torch.from_numpy(self.values[start:end]).view(p.shape)
+            value = self.values[start:end].reshape(tuple(p.shape))
             grad = self.grads[start:end].reshape(tuple(p.shape))
-            self._grad_tensors.append((p, torch.from_numpy(grad)))
-            self._arrays[id(p)] = grad
+            p.data = torch.from_numpy(value)
+            p.grad = torch.from_numpy(grad)
+            arrays[id(p)] = (value, grad)
             start = end
-        self._buffers: dict[int, list[dict[str, np.ndarray]]] = {}
-        self._maps: list[dict[str, np.ndarray]] = []
 
-    def _grad(self, param) -> np.ndarray:
-        return self._arrays[id(param)]
+        def both(modules, name):
+            pairs = [arrays[id(getattr(m, name))] for m in modules]
+            return tuple(v for v, _ in pairs), tuple(g for _, g in pairs)
 
-    def _buffers_for(self, n: int) -> list[dict[str, np.ndarray]]:
-        """Per-layer maps for a mini-batch of n, made once per batch size."""
+        (w, dw), (b, db) = both(self.convs, "weight"), both(self.convs, "bias")
+        (gamma, dgamma), (beta, dbeta) = both(bns, "weight"), both(bns, "bias")
+        (fc_w, d_fc_w), (fc_b, d_fc_b) = arrays[id(net.fc.weight)], arrays[id(net.fc.bias)]
+        running = tuple(bn.running_mean.numpy() for bn in bns)
+        variances = tuple(bn.running_var.numpy() for bn in bns)
+        self._net = (w, b, gamma, beta, running, variances, fc_w, fc_b)
+        self._grads = (dw, db, dgamma, dbeta, d_fc_w, d_fc_b)
+        self._counters = tuple(bn.num_batches_tracked for bn in bns)
+        self._buffers: dict[int, tuple] = {}
+        self._x = np.empty(0, np.float32)
+
+    def _buffers_for(self, n: int) -> tuple:
+        """Per-layer maps for a mini-batch of n, made once per batch size, and the
+        batch's input and label buffers."""
         if n not in self._buffers:
-            maps = []
-            for conv, _, (rows, width), (ro, wo) in self.layers:
+            spec = self.net.spec
+            w1, w2 = spec.pooled_widths()
+            shapes = [((spec.rows, spec.width), (1, w1)), ((1, w1), (1, w2)), ((1, w2), (1, w2))]
+            layers = []
+            for conv, ((rows, width), (ro, wo)) in zip(self.convs, shapes, strict=True):
                 c = conv.out_channels
-                maps.append(
-                    {
-                        "y": np.empty((rows, width, c, n), np.float32),
-                        "xhat": np.empty((rows, width, c, n), np.float32),
-                        "out": np.empty((ro, wo, c, n), np.float32),
-                        "index": np.empty((ro, wo, c, n), np.int32),
-                        "stats": np.empty((3, c), np.float32),
-                        "dx": np.empty((rows, width, conv.in_channels, n), np.float32),
-                        "part": np.empty((2, n), np.float32),
-                        "kernel_grad": np.empty(
-                            (conv.kernel_size[0], 3, conv.in_channels, c), np.float32
-                        ),
-                    }
+                layers.append(
+                    (
+                        np.empty((rows, width, c, n), np.float32),  # y, then its gradient
+                        np.empty((rows, width, c, n), np.float32),  # xhat
+                        np.empty((ro, wo, c, n), np.float32),  # out
+                        np.empty((ro, wo, c, n), np.int32),  # pooling argmax
+                        np.empty((3, c), np.float32),  # mean, variance, 1 / std
+                        np.empty((c, n), np.float32),  # per-image sums for the mean
+                        np.empty((rows, width, conv.in_channels, n), np.float32),  # dx
+                    )
                 )
-            fc = self.net.fc
-            maps.append(
-                {
-                    "logits": np.empty((fc.out_features, n), np.float32),
-                    "grad": np.empty((fc.out_features, n), np.float32),
-                    "input_grad": np.empty_like(maps[-1]["out"]),
-                }
+            outputs = self.net.fc.out_features
+            maps = (
+                *(tuple(layer[i] for layer in layers) for i in range(7)),
+                np.empty((2, n), np.float32),  # work space for the lane sums
+                np.empty((outputs, n), np.float32),  # logits
+                np.empty((outputs, n), np.float32),  # their gradient
+                np.empty_like(layers[-1][2]),  # gradient of the last block's output
             )
-            self._buffers[n] = maps
+            batch = (np.empty((spec.rows, spec.width, 1, n), np.float32), np.empty(n, np.int64))
+            self._buffers[n] = (maps, batch)
         return self._buffers[n]
+
+    def train_batch(
+        self, images: np.ndarray, labels: np.ndarray, order: np.ndarray, start: int, n: int
+    ) -> tuple[float, int]:
+        """A softmax mini-batch, images ``order[start : start + n]`` of the centred
+        float images (N, rows, width) and their int64 labels: the running statistics
+        move and every gradient is set; returns (mean loss, images right)."""
+        maps, (x, y) = self._buffers_for(n)
+        total, right = _train_batch(
+            images, labels, order, start, self._net, maps, self._grads, x, y, self.momentum
+        )
+        for counter in self._counters:
+            counter.add_(1)
+        return total / n, int(right)
+
+    def evaluate(self, images: np.ndarray, labels: np.ndarray, batch: int) -> tuple[float, int]:
+        """Evaluation-mode summed softmax loss and images right of a whole set, in batches."""
+        order = np.arange(len(labels))
+        total, right = 0.0, 0
+        for start in range(0, len(labels), batch):
+            n = min(batch, len(labels) - start)
+            maps, (x, y) = self._buffers_for(n)
+            loss, hits = _evaluate_batch(images, labels, order, start, self._net, maps, x, y)
+            total += loss
+            right += int(hits)
+        return total, right
 
     def forward(self, centred, training: bool = True):
         """Logits (a torch tensor) of centred float images (n, rows, width).
 
         ``training=False``: evaluation mode (the running statistics normalise and
-        stay as they are), with nothing kept for a backward pass.
+        stay as they are); :meth:`backward` needs a training-mode pass before it.
         """
         import torch
 
         images = centred.numpy()
         n, rows, width = images.shape
-        x = np.ascontiguousarray(images.transpose(1, 2, 0)).reshape(rows, width, 1, n)
-        maps = self._buffers_for(n)
+        maps, (x, _) = self._buffers_for(n)
+        np.copyto(x, images.transpose(1, 2, 0).reshape(rows, width, 1, n))
+        _forward(x, self._net, maps, self.momentum, training)
         if training:
-            self._maps = maps
-        for (conv, bn, _, _), m in zip(self.layers, maps[:-1], strict=True):
-            m["x"] = x
-            _conv_forward(x, _kernel(conv), _array(conv.bias), m["y"])
-            _bn_pool_relu(
-                m["y"], _array(bn.weight), _array(bn.bias), bn.running_mean.numpy(),
-                bn.running_var.numpy(), bn.momentum, training, m["xhat"], m["stats"],
-                m["out"], m["index"], m["part"],
-            )  # fmt: skip
-            if training:
-                bn.num_batches_tracked.add_(1)
-            x = m["out"]
-        fc = self.net.fc
-        logits = maps[-1]["logits"]
-        _fc_forward(x, _array(fc.weight), _array(fc.bias), logits)
-        return torch.from_numpy(logits.T.copy())
+            for counter in self._counters:
+                counter.add_(1)
+        return torch.from_numpy(maps[8].T.copy())
 
     def backward(self, grad_logits) -> None:
         """Set each parameter's ``.grad`` from d(loss)/d(logits) of the last forward pass."""
-        maps = self._maps
-        fc = self.net.fc
-        head = maps[-1]
-        np.copyto(head["grad"], grad_logits.numpy().T)
-        grad = head["input_grad"]
-        _fc_grad(
-            maps[-2]["out"], _array(fc.weight), head["grad"], self._grad(fc.weight),
-            self._grad(fc.bias), grad, maps[0]["part"],
-        )  # fmt: skip
-        for i in range(len(self.layers) - 1, -1, -1):
-            conv, bn, _, _ = self.layers[i]
-            m = maps[i]
-            dy = m["y"]  # the conv output is not needed any more: its gradient goes there
-            _bn_pool_relu_grad(
-                grad, m["out"], m["index"], m["xhat"], m["stats"][2], _array(bn.weight), dy,
-                self._grad(bn.weight), self._grad(bn.bias), m["part"],
-            )  # fmt: skip
-            kernel_grad = m["kernel_grad"]
-            _conv_weight_grad(m["x"], dy, kernel_grad, self._grad(conv.bias), m["part"])
-            np.copyto(self._grad(conv.weight), kernel_grad.transpose(3, 2, 0, 1))
-            if i > 0:
-                _conv_input_grad(dy, _kernel(conv), m["dx"])
-                grad = m["dx"]
-        for p, g in self._grad_tensors:
-            p.grad = g
+        g = grad_logits.numpy()
+        maps, (x, _) = self._buffers_for(len(g))
+        np.copyto(maps[9], g.T)
+        _backward(x, self._net, maps, self._grads)
 
 
 class FlatSGD:
@@ -511,13 +673,3 @@ class FlatSGD:
         for s, buf in zip(self._steps, self._buffers, strict=True):
             _sgd(s.values, s.grads, buf, lr, momentum, weight_decay, self._first)
         self._first = False
-
-
-def _array(param) -> np.ndarray:
-    """A parameter's values as a numpy array sharing its memory."""
-    return param.detach().numpy()
-
-
-def _kernel(conv) -> np.ndarray:
-    """A conv weight (cout, cin, kh, 3) as the loops read it: (kh, 3, cin, cout)."""
-    return np.ascontiguousarray(_array(conv.weight).transpose(2, 3, 1, 0))

@@ -308,8 +308,8 @@ def train_group(
 
     Network ``i`` gets ``datas[i]``, ``configs[i]`` (which may differ only in the
     seed) and ``inits[i]``, and the split, initial weights, shuffles and kernels
-    it would get alone: the networks step in lockstep, one backward pass and one
-    optimizer step for all of them, but no operation mixes two networks, so each
+    it would get alone: the networks step in lockstep, one optimizer step for all
+    of them, but no operation mixes two networks, so each
     ends with the weights :func:`train` gives it (with the same ``engine``), bit for bit.
     """
     import torch
@@ -326,9 +326,10 @@ def train_group(
             _member(d, spec, c, objective, init)
             for d, c, init in zip(datas, configs, inits or [None] * size, strict=True)
         ]
-        steps = [_forward_backward(m.net, engine) for m in members]
+        steps = [_step(m, engine, objective) for m in members]
         params = [p for m in members for p in m.net.parameters()]
-        opt = _optimizer(params, config, [s.step for s in steps if isinstance(s, _HandwrittenStep)])
+        handwritten = [s.step for s in steps if isinstance(s, _HandwrittenStep)]
+        opt = _optimizer(params, config, handwritten)
         n_train, n_val = len(members[0].y_train), len(members[0].y_val)
         per_epoch = n_train // config.batch_size
         curves: list[list[dict[str, float | int | None]]] = [[] for _ in members]
@@ -343,32 +344,31 @@ def train_group(
         for epoch in range(1, config.epochs + 1):
             for m in members:
                 m.net.train()
-            perms = [torch.randperm(n_train, generator=m.generator) for m in members]
-            # Per-iteration figures stay tensors until the epoch ends: no conversion per batch.
-            losses_seen, correct_seen = [], []
+            orders = [
+                s.order(torch.randperm(n_train, generator=m.generator))
+                for m, s in zip(members, steps, strict=True)
+            ]
+            # Per-iteration figures stay as the steps give them until the epoch ends.
+            seen: list[list[tuple[Any, Any]]] = [[] for _ in members]
             for b in range(per_epoch):
-                losses, correct, outs = [], [], []
-                for m, perm, step in zip(members, perms, steps, strict=True):
-                    idx = perm[b * config.batch_size : (b + 1) * config.batch_size]
-                    out = step.forward(m.x_train[idx])
-                    y = m.y_train[idx]
-                    losses.append(objective.loss(out, y))
-                    correct.append(objective.correct(out.detach(), y))
-                    outs.append(out)
-                total = torch.stack(losses)
-                opt.zero_grad(set_to_none=True)
-                total.sum().backward()
-                for step, out in zip(steps, outs, strict=True):
-                    step.backward(out)
+                if engine == "autograd":
+                    opt.zero_grad(set_to_none=True)
+                for step, order, batches in zip(steps, orders, seen, strict=True):
+                    batches.append(
+                        step.train_batch(order, b * config.batch_size, config.batch_size)
+                    )
                 opt.step()
-                losses_seen.append(total.detach())
-                correct_seen.append(torch.stack(correct))
                 bar.update(1)
-            _record_epoch(curves, epoch, losses_seen, correct_seen, config, configs)
+            figures = [s.figures(f) for s, f in zip(steps, seen, strict=True)]
+            _record_epoch(curves, epoch, figures, config, configs)
             if n_val:
                 for curve, m, step in zip(curves, members, steps, strict=True):
-                    val_loss, val_acc = _evaluate(m.net, step, m.x_val, m.y_val, objective)
-                    curve[-1]["val_loss"], curve[-1]["val_accuracy"] = val_loss, val_acc
+                    m.net.eval()
+                    with torch.no_grad():
+                        val_loss, val_right = step.evaluate()
+                    m.net.train()
+                    curve[-1]["val_loss"] = val_loss / n_val
+                    curve[-1]["val_accuracy"] = val_right / n_val
                 bar.set_postfix(epoch=epoch, val_acc=f"{curves[0][-1]['val_accuracy']:.3f}")
         bar.close()
         elapsed = time.perf_counter() - started
@@ -380,62 +380,125 @@ def train_group(
 
 
 class _AutogradStep:
-    """The module's own forward pass; ``loss.backward()`` already set the gradients."""
+    """The module's own forward pass and ``loss.backward()``."""
 
     #: Images a validation forward pass takes at once.
     eval_batch = 8192
 
-    def __init__(self, net) -> None:
-        self.forward = self.evaluate = net.forward_centred
+    def __init__(self, member: _Member, objective: _Objective) -> None:
+        self.member, self.objective = member, objective
+        self.forward = member.net.forward_centred
 
-    def backward(self, out) -> None:
-        pass
+    def order(self, perm):
+        """An epoch's shuffle as :meth:`train_batch` takes it."""
+        return perm
+
+    def train_batch(self, order, start: int, n: int):
+        """Forward, loss and gradients of one mini-batch: (loss, images right), 0-d tensors."""
+        m = self.member
+        idx = order[start : start + n]
+        out = self.forward(m.x_train[idx])
+        y = m.y_train[idx]
+        loss = self.objective.loss(out, y)
+        self.backward(loss, out)
+        return loss.detach(), self.objective.correct(out.detach(), y)
+
+    def backward(self, loss, out) -> None:
+        loss.backward()
+
+    @staticmethod
+    def figures(seen: list) -> tuple[list[float], list[int]]:
+        """An epoch's per-iteration (loss, right) as numbers, converted at once."""
+        losses, right = zip(*seen, strict=True)
+        import torch
+
+        return torch.stack(losses).tolist(), torch.stack(right).tolist()
+
+    def evaluate(self) -> tuple[float, int]:
+        """Summed validation loss and images right, in evaluation mode (the caller's)."""
+        m, total, right = self.member, 0.0, 0
+        for i in range(0, len(m.y_val), self.eval_batch):
+            out, y = (
+                self.forward(m.x_val[i : i + self.eval_batch]),
+                m.y_val[i : i + self.eval_batch],
+            )
+            total += float(self.objective.loss(out, y)) * len(out)
+            right += int(self.objective.correct(out, y))
+        return total, right
 
 
-class _HandwrittenStep:
+class _HandwrittenStep(_AutogradStep):
     """:class:`~selfnav.model.handwritten.HandwrittenStep` behind a leaf tensor of logits:
-    autograd takes the loss back to the logits, the compiled loops the rest of the way."""
-
-    def __init__(self, net) -> None:
-        from selfnav.model.handwritten import HandwrittenStep
-
-        self.step = HandwrittenStep(net)
+    autograd takes the loss (a multi-label head's) back to the logits, the compiled
+    loops the rest of the way."""
 
     #: Images a validation forward pass takes at once: its maps stay in cache.
     eval_batch = 512
 
-    def forward(self, centred):
-        return self.step.forward(centred).requires_grad_()
+    def __init__(self, member: _Member, objective: _Objective) -> None:
+        from selfnav.model.handwritten import HandwrittenStep
 
-    def evaluate(self, centred):
-        return self.step.forward(centred, training=False)
+        super().__init__(member, objective)
+        self.step = HandwrittenStep(member.net)
+        self.forward = self._forward
 
-    def backward(self, out) -> None:
+    def _forward(self, centred):
+        training = self.member.net.training
+        out = self.step.forward(centred, training)
+        return out.requires_grad_() if training else out
+
+    def backward(self, loss, out) -> None:
+        loss.backward()
         self.step.backward(out.grad)
 
 
-def _forward_backward(net, engine: str):
-    """The step of one network for ``engine``: ``forward(centred)`` and ``backward(logits)``."""
-    return _HandwrittenStep(net) if engine == "handwritten" else _AutogradStep(net)
+class _CompiledStep(_HandwrittenStep):
+    """A softmax head's mini-batch in one compiled call, the loss too: no torch per step."""
+
+    def __init__(self, member: _Member, objective: _Objective) -> None:
+        super().__init__(member, objective)
+        self._train = (member.x_train.numpy(), member.y_train.numpy())
+        self._val = (member.x_val.numpy(), member.y_val.numpy())
+
+    def order(self, perm):
+        return perm.numpy()
+
+    def train_batch(self, order, start: int, n: int) -> tuple[float, int]:
+        loss, right = self.step.train_batch(*self._train, order, start, n)
+        return float(np.float32(loss)), right
+
+    @staticmethod
+    def figures(seen: list) -> tuple[list[float], list[int]]:
+        losses, right = zip(*seen, strict=True)
+        return list(losses), list(right)
+
+    def evaluate(self) -> tuple[float, int]:
+        return self.step.evaluate(*self._val, self.eval_batch)
+
+
+def _step(member: _Member, engine: str, objective: _Objective) -> _AutogradStep:
+    """One network's training step for ``engine``."""
+    if engine == "autograd":
+        return _AutogradStep(member, objective)
+    if objective.multilabel:
+        return _HandwrittenStep(member, objective)
+    return _CompiledStep(member, objective)
 
 
 def _record_epoch(
     curves: list[list[dict[str, float | int | None]]],
     epoch: int,
-    losses: list,
-    correct: list,
+    figures: list[tuple[list[float], list[int]]],
     config: TrainConfig,
     configs: list[TrainConfig],
 ) -> None:
-    """Append one epoch's per-iteration rows to each network's curves; refuse a diverged loss."""
-    import torch
+    """Append one epoch's per-iteration rows to each network's curves; refuse a diverged loss.
 
+    ``figures``: per network, the epoch's per-iteration losses and images right."""
     start = len(curves[0])
-    loss_rows = torch.stack(losses).tolist()
-    correct_rows = torch.stack(correct).tolist()
-    for i, (row_loss, row_correct) in enumerate(zip(loss_rows, correct_rows, strict=True)):
-        iteration = start + i + 1
-        for g, (loss, right) in enumerate(zip(row_loss, row_correct, strict=True)):
+    for g, (losses, rights) in enumerate(figures):
+        for i, (loss, right) in enumerate(zip(losses, rights, strict=True)):
+            iteration = start + i + 1
             if not math.isfinite(loss):
                 which = "" if len(curves) == 1 else f" of network {g} (seed {configs[g].seed})"
                 raise ValueError(
@@ -504,22 +567,6 @@ def _summary(
         summary["group_size"] = group
         summary["seconds_per_network"] = round(elapsed / group, 2)
     return summary
-
-
-def _evaluate(net, step, x, y, objective: _Objective) -> tuple[float, float]:
-    """Validation loss and accuracy, in evaluation mode, by the step's own forward pass."""
-    import torch
-
-    net.eval()
-    total_loss, correct = 0.0, 0
-    batch = step.eval_batch
-    with torch.no_grad():
-        for i in range(0, len(y), batch):
-            out = step.evaluate(x[i : i + batch])
-            total_loss += float(objective.loss(out, y[i : i + batch])) * len(out)
-            correct += int(objective.correct(out, y[i : i + batch]))
-    net.train()
-    return total_loss / len(y), correct / len(y)
 
 
 CURVE_FIELDS = ("iteration", "epoch", "train_loss", "train_accuracy", "val_loss", "val_accuracy")

@@ -161,3 +161,36 @@ def test_adam_trains_by_the_handwritten_engine_too(data):
 def test_an_unknown_engine_is_refused(data):
     with pytest.raises(ValueError, match="engine must be one of handwritten, autograd"):
         train(data, ModelSpec(rows=2), TINY, engine="jax")
+
+
+def test_the_compiled_softmax_loss_and_gradient_are_torchs():
+    from selfnav.model.handwritten import _softmax_cross_entropy
+
+    g = torch.Generator().manual_seed(5)
+    scale = torch.tensor([1.0, 10.0, 40.0]).repeat_interleave(17)[:50, None]
+    logits = torch.randn(50, 3, generator=g) * scale  # confident logits too
+    logits[0] = torch.tensor([3.0, 3.0, -1.0])  # a tie: the first largest counts
+    labels = torch.randint(0, 3, (50,), generator=g)
+    leaf = logits.clone().requires_grad_()
+    expected = torch.nn.functional.cross_entropy(leaf, labels)
+    expected.backward()
+    expected = float(expected.detach())
+    grad = np.empty((3, 50), np.float32)
+    total, right = _softmax_cross_entropy(
+        np.ascontiguousarray(logits.numpy().T), labels.numpy(), grad, True
+    )
+    assert abs(total / 50 - expected) < 1e-6 * max(1.0, expected)
+    assert right == int((logits.argmax(1) == labels).sum())
+    assert np.allclose(grad.T, leaf.grad.numpy(), rtol=1e-5, atol=1e-8)
+
+
+def test_the_exponential_and_logarithm_are_libms_within_a_few_float64_ulps():
+    import math
+
+    from selfnav.model.handwritten import _exp, _log
+
+    for t in np.linspace(-80.0, 0.0, 2001):
+        assert abs(_exp(t) - math.exp(t)) <= 1e-15 * math.exp(t)
+    assert _exp(-800.0) == 0.0
+    for s in np.linspace(1.0, 3.0, 2001):
+        assert abs(_log(s) - math.log(s)) <= 1e-15 * max(1.0, math.log(s))

@@ -414,3 +414,14 @@ def test_beyond_plans_never_train_on_an_evaluation_world():
             "baseline/expert",
         }
         assert all(len(r.evaluations) == len(bplan.rows[0].evaluations) for r in bplan.rows)
+
+
+def test_networks_train_by_the_handwritten_engine_which_is_in_their_keys():
+    from selfnav.reproduce.step_kinds import train_batch_key
+
+    steps = [s for s in plan(get_profile("smoke")).steps() if s.kind == "train"]
+    assert steps and {s.config["engine"] for s in steps} == {"handwritten"}
+    step = steps[0]
+    other = Step(step.kind, step.name, {**step.config, "engine": "autograd"}, step.deps)
+    assert other.key != step.key
+    assert train_batch_key(other.config) != train_batch_key(step.config)

@@ -64,17 +64,26 @@ def _lane_sum(part, row):  # pragma: no cover - compiled
     return s
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _add4(acc, w0, w1, w2, w3, v0, v1, v2, v3):  # pragma: no cover - compiled
+    """``acc + w0 * v0 + w1 * v1 + w2 * v2 + w3 * v3`` summed left to right: the order
+    of four ``+=`` in turn (the same bits), with one load and store of ``acc``."""
+    return (((acc + w0 * v0) + w1 * v1) + w2 * v2) + w3 * v3
+
+
 @njit(cache=True, nogil=True)
 def _conv_forward(x, w, b, y, sums):  # pragma: no cover - compiled
     """'Same' convolution: x (rows, width, cin, n), w (cout, cin, kh, 3) -> y; cout even.
 
-    Taps that meet the zero padding are skipped; two output channels share each load.
-    ``sums`` (cout, n) gets each channel's per-image sum over the map, in row order
-    (what batch norm's mean needs), while the outputs are in cache.
+    Taps that meet the zero padding are skipped; two output channels share each load,
+    four input channels each load and store of an output (in the order of one at a
+    time). ``sums`` (cout, n) gets each channel's per-image sum over the map, in row
+    order (what batch norm's mean needs), while the outputs are in cache.
     """
     rows, width, cin, n = x.shape
     cout, _, kh, _ = w.shape
     ph = kh // 2
+    c4 = cin - cin % 4
     for o in range(cout):
         for j in range(n):
             sums[o, j] = 0.0
@@ -93,7 +102,21 @@ def _conv_forward(x, w, b, y, sums):  # pragma: no cover - compiled
                         cc = col + dc - 1
                         if cc < 0 or cc >= width:
                             continue
-                        for c in range(cin):
+                        for c in range(0, c4, 4):
+                            p0, p1 = w[o, c, dr, dc], w[o, c + 1, dr, dc]
+                            p2, p3 = w[o, c + 2, dr, dc], w[o, c + 3, dr, dc]
+                            q0, q1 = w[o + 1, c, dr, dc], w[o + 1, c + 1, dr, dc]
+                            q2, q3 = w[o + 1, c + 2, dr, dc], w[o + 1, c + 3, dr, dc]
+                            for j in range(n):
+                                v0, v1 = x[rr, cc, c, j], x[rr, cc, c + 1, j]
+                                v2, v3 = x[rr, cc, c + 2, j], x[rr, cc, c + 3, j]
+                                y[r, col, o, j] = _add4(
+                                    y[r, col, o, j], p0, p1, p2, p3, v0, v1, v2, v3
+                                )
+                                y[r, col, o + 1, j] = _add4(
+                                    y[r, col, o + 1, j], q0, q1, q2, q3, v0, v1, v2, v3
+                                )
+                        for c in range(c4, cin):
                             w0 = w[o, c, dr, dc]
                             w1 = w[o + 1, c, dr, dc]
                             for j in range(n):
@@ -149,10 +172,14 @@ def _conv_weight_grad(x, dy, dw, db, part):  # pragma: no cover - compiled
 
 @njit(cache=True, nogil=True)
 def _conv_input_grad(dy, w, dx):  # pragma: no cover - compiled
-    """Gradient of the input dx (rows, width, cin, n) from dy, w (cout, cin, kh, 3); cin even."""
+    """Gradient of the input dx (rows, width, cin, n) from dy, w (cout, cin, kh, 3); cin even.
+
+    Four output channels' terms each load and store of dx, in the order of one at a time.
+    """
     rows, width, cin, n = dx.shape
     cout, _, kh, _ = w.shape
     ph = kh // 2
+    o4 = cout - cout % 4
     for rr in range(rows):
         for cc in range(width):
             for c in range(0, cin, 2):
@@ -167,7 +194,21 @@ def _conv_input_grad(dy, w, dx):  # pragma: no cover - compiled
                         col = cc - dc + 1
                         if col < 0 or col >= width:
                             continue
-                        for o in range(cout):
+                        for o in range(0, o4, 4):
+                            p0, p1 = w[o, c, dr, dc], w[o + 1, c, dr, dc]
+                            p2, p3 = w[o + 2, c, dr, dc], w[o + 3, c, dr, dc]
+                            q0, q1 = w[o, c + 1, dr, dc], w[o + 1, c + 1, dr, dc]
+                            q2, q3 = w[o + 2, c + 1, dr, dc], w[o + 3, c + 1, dr, dc]
+                            for j in range(n):
+                                g0, g1 = dy[r, col, o, j], dy[r, col, o + 1, j]
+                                g2, g3 = dy[r, col, o + 2, j], dy[r, col, o + 3, j]
+                                dx[rr, cc, c, j] = _add4(
+                                    dx[rr, cc, c, j], p0, p1, p2, p3, g0, g1, g2, g3
+                                )
+                                dx[rr, cc, c + 1, j] = _add4(
+                                    dx[rr, cc, c + 1, j], q0, q1, q2, q3, g0, g1, g2, g3
+                                )
+                        for o in range(o4, cout):
                             w0 = w[o, c, dr, dc]
                             w1 = w[o, c + 1, dr, dc]
                             for j in range(n):

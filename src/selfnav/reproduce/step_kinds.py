@@ -151,7 +151,7 @@ def train_task(config: dict[str, Any], inputs: list[Path], out: Path, context: d
     (records_dir,) = inputs
     spec, train_config = _spec_and_training(config)
     data, moved = _training_set(config, open_records(records_dir, (config["source"],)), spec.rows)
-    result = train(data, spec, train_config)
+    result = train(data, spec, train_config, engine=config["engine"])
     return _save_trained(config, data, moved, result, spec, train_config, out)
 
 
@@ -159,7 +159,8 @@ def train_batch_key(config: dict[str, Any]) -> str:
     """Train steps with equal keys step in lockstep (``train_group``): same network shape,
     set size and training settings; the data, kind, bias and seed may differ."""
     overrides = {k: v for k, v in config["train_overrides"].items() if k != "seed"}
-    shared = [config[k] for k in ("image", "downsampling", "per_decision", "train_profile")]
+    names = ("image", "downsampling", "per_decision", "train_profile", "engine")
+    shared = [config[k] for k in names]
     return json.dumps([*shared, overrides], sort_keys=True)
 
 
@@ -189,7 +190,10 @@ def train_batch_task(
     for members in by_size.values():
         spec = trainings[members[0]][0]
         results = train_group(
-            [drawn[i][0] for i in members], spec, [trainings[i][1] for i in members]
+            [drawn[i][0] for i in members],
+            spec,
+            [trainings[i][1] for i in members],
+            engine=configs[members[0]]["engine"],
         )
         for i, result in zip(members, results, strict=True):
             data, moved = drawn[i]

@@ -607,7 +607,6 @@ class HandwrittenStep:
         self._grads = (dw, db, dgamma, dbeta, d_fc_w, d_fc_b)
         self._counters = tuple(bn.num_batches_tracked for bn in bns)
         self._buffers: dict[int, tuple] = {}
-        self._x = np.empty(0, np.float32)
 
     def _buffers_for(self, n: int) -> tuple:
         """Per-layer maps for a mini-batch of n, made once per batch size, and the

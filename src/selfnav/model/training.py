@@ -170,9 +170,9 @@ class _Objective:
 #: How a training step computes its gradients: ``handwritten`` (compiled loops for this
 #: network, :mod:`selfnav.model.handwritten`) or ``autograd`` (the module through torch).
 ENGINES = ("handwritten", "autograd")
-#: ``autograd`` keeps every network, and so ``reproduce``'s results, bit for bit what
-#: they were; ``handwritten`` trains the same networks up to rounding, 1.5x faster
-#: (BENCHMARKS.md), and gives other last bits, which SGD carries on.
+#: ``autograd`` keeps single-network training (``selfnav train``) bit for bit what it
+#: was; ``handwritten``, which ``reproduce``'s sweeps use, trains the same networks up
+#: to rounding, 2-2.5x faster (BENCHMARKS.md), with other last bits, which SGD carries on.
 DEFAULT_ENGINE = "autograd"
 
 
@@ -409,19 +409,16 @@ class _AutogradStep:
     @staticmethod
     def figures(seen: list) -> tuple[list[float], list[int]]:
         """An epoch's per-iteration (loss, right) as numbers, converted at once."""
-        losses, right = zip(*seen, strict=True)
         import torch
 
+        losses, right = zip(*seen, strict=True)
         return torch.stack(losses).tolist(), torch.stack(right).tolist()
 
     def evaluate(self) -> tuple[float, int]:
         """Summed validation loss and images right, in evaluation mode (the caller's)."""
-        m, total, right = self.member, 0.0, 0
-        for i in range(0, len(m.y_val), self.eval_batch):
-            out, y = (
-                self.forward(m.x_val[i : i + self.eval_batch]),
-                m.y_val[i : i + self.eval_batch],
-            )
+        m, total, right, batch = self.member, 0.0, 0, self.eval_batch
+        for i in range(0, len(m.y_val), batch):
+            out, y = self.forward(m.x_val[i : i + batch]), m.y_val[i : i + batch]
             total += float(self.objective.loss(out, y)) * len(out)
             right += int(self.objective.correct(out, y))
         return total, right

@@ -308,9 +308,11 @@ def train_group(
 
     Network ``i`` gets ``datas[i]``, ``configs[i]`` (which may differ only in the
     seed) and ``inits[i]``, and the split, initial weights, shuffles and kernels
-    it would get alone: the networks step in lockstep, one optimizer step for all
-    of them, but no operation mixes two networks, so each
-    ends with the weights :func:`train` gives it (with the same ``engine``), bit for bit.
+    it would get alone: each epoch the networks take turns, each through all its
+    mini-batches with its own optimizer (its maps stay in cache: for the compiled
+    engine this is faster than stepping them in lockstep), then all are validated; no
+    operation mixes two networks, so each ends with the weights :func:`train` gives it
+    (with the same ``engine``), bit for bit.
     """
     import torch
     from tqdm.auto import tqdm
@@ -327,15 +329,17 @@ def train_group(
             for d, c, init in zip(datas, configs, inits or [None] * size, strict=True)
         ]
         steps = [_step(m, engine, objective) for m in members]
-        params = [p for m in members for p in m.net.parameters()]
-        handwritten = [s.step for s in steps if isinstance(s, _HandwrittenStep)]
-        opt = _optimizer(params, config, handwritten)
+        handwritten = [isinstance(s, _HandwrittenStep) for s in steps]
+        opts = [
+            _optimizer(list(m.net.parameters()), config, [s.step] if hand else None)
+            for m, s, hand in zip(members, steps, handwritten, strict=True)
+        ]
         n_train, n_val = len(members[0].y_train), len(members[0].y_val)
         per_epoch = n_train // config.batch_size
         curves: list[list[dict[str, float | int | None]]] = [[] for _ in members]
         started = time.perf_counter()
         bar = tqdm(
-            total=per_epoch * config.epochs,
+            total=per_epoch * config.epochs * size,
             desc="training" if size == 1 else f"training {size} networks",
             unit="it",
             disable=not progress,
@@ -350,15 +354,16 @@ def train_group(
             ]
             # Per-iteration figures stay as the steps give them until the epoch ends.
             seen: list[list[tuple[Any, Any]]] = [[] for _ in members]
-            for b in range(per_epoch):
-                if engine == "autograd":
-                    opt.zero_grad(set_to_none=True)
-                for step, order, batches in zip(steps, orders, seen, strict=True):
+            # Each network through the whole epoch in turn: its maps stay in cache.
+            for step, order, batches, opt in zip(steps, orders, seen, opts, strict=True):
+                for b in range(per_epoch):
+                    if engine == "autograd":
+                        opt.zero_grad(set_to_none=True)
                     batches.append(
                         step.train_batch(order, b * config.batch_size, config.batch_size)
                     )
-                opt.step()
-                bar.update(1)
+                    opt.step()
+                    bar.update(1)
             figures = [s.figures(f) for s, f in zip(steps, seen, strict=True)]
             _record_epoch(curves, epoch, figures, config, configs)
             if n_val:
@@ -515,10 +520,10 @@ def _record_epoch(
 
 
 def _optimizer(params: list, config: TrainConfig, handwritten: list | None = None):
-    """One optimizer over every network's parameters: its updates are per element.
+    """One network's optimizer (its updates are per element).
 
-    ``handwritten``: the hand-written steps of every network, whose flat buffers SGD
-    then updates in one compiled loop each (:class:`~selfnav.model.handwritten.FlatSGD`).
+    ``handwritten``: the network's hand-written step, whose flat buffers SGD then
+    updates in one compiled loop (:class:`~selfnav.model.handwritten.FlatSGD`).
     """
     import torch
 

@@ -329,11 +329,7 @@ def train_group(
             for d, c, init in zip(datas, configs, inits or [None] * size, strict=True)
         ]
         steps = [_step(m, engine, objective) for m in members]
-        handwritten = [isinstance(s, _HandwrittenStep) for s in steps]
-        opts = [
-            _optimizer(list(m.net.parameters()), config, [s.step] if hand else None)
-            for m, s, hand in zip(members, steps, handwritten, strict=True)
-        ]
+        opts = [_optimizer(s, config) for s in steps]
         n_train, n_val = len(members[0].y_train), len(members[0].y_val)
         per_epoch = n_train // config.batch_size
         curves: list[list[dict[str, float | int | None]]] = [[] for _ in members]
@@ -519,18 +515,17 @@ def _record_epoch(
             )
 
 
-def _optimizer(params: list, config: TrainConfig, handwritten: list | None = None):
-    """One network's optimizer (its updates are per element).
-
-    ``handwritten``: the network's hand-written step, whose flat buffers SGD then
-    updates in one compiled loop (:class:`~selfnav.model.handwritten.FlatSGD`).
-    """
+def _optimizer(step: _AutogradStep, config: TrainConfig):
+    """One network's optimizer (its updates are per element): for a hand-written step
+    and SGD, over its flat buffers in one compiled loop
+    (:class:`~selfnav.model.handwritten.FlatSGD`)."""
     import torch
 
-    if handwritten and config.optimizer == "sgdm":
+    params = list(step.member.net.parameters())
+    if isinstance(step, _HandwrittenStep) and config.optimizer == "sgdm":
         from selfnav.model.handwritten import FlatSGD
 
-        return FlatSGD(handwritten, config.learning_rate, config.momentum, config.weight_decay)
+        return FlatSGD([step.step], config.learning_rate, config.momentum, config.weight_decay)
     if config.optimizer == "adam":
         return torch.optim.Adam(params, lr=config.learning_rate, weight_decay=config.weight_decay)
     return torch.optim.SGD(

@@ -172,7 +172,7 @@ class _Objective:
 ENGINES = ("handwritten", "autograd")
 #: ``autograd`` keeps single-network training (``selfnav train``) bit for bit what it
 #: was; ``handwritten``, which ``reproduce``'s sweeps use, trains the same networks up
-#: to rounding, 2-2.5x faster (BENCHMARKS.md), with other last bits, which SGD carries on.
+#: to rounding, 3-3.5x faster (BENCHMARKS.md), with other last bits, which SGD carries on.
 DEFAULT_ENGINE = "autograd"
 
 

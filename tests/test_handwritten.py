@@ -114,7 +114,13 @@ def test_both_engines_train_the_same_network_up_to_rounding(data):
 
 
 def test_the_handwritten_engine_gives_the_same_weights_in_a_fresh_process(data):
-    here = _digest(train(data, ModelSpec(rows=2), TINY, engine="handwritten").tensors)
+    # Here with torch's deterministic algorithms on, there without them (the engine
+    # leaves the flag alone and does not import torch._inductor): the same weights.
+    torch.use_deterministic_algorithms(True)
+    try:
+        here = _digest(train(data, ModelSpec(rows=2), TINY, engine="handwritten").tensors)
+    finally:
+        torch.use_deterministic_algorithms(False)
     code = f"""
 import hashlib, sys
 import numpy as np
@@ -130,9 +136,11 @@ h = hashlib.sha256()
 for name in sorted(tensors):
     h.update(name.encode() + np.ascontiguousarray(tensors[name]).tobytes())
 print(h.hexdigest())
+import torch
+print("torch._inductor" in sys.modules, torch.are_deterministic_algorithms_enabled())
 """
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == here
+    assert out.stdout.split() == [here, "False", "False"]
 
 
 @pytest.mark.parametrize("rows", [1, 2])

@@ -28,11 +28,12 @@ PINNED_KERNELS = {
     "MKL_CBWR": "AVX2",  # MKL's conditional numerical reproducibility branch
 }
 
-#: What a training process imports before its first step, in order: the pins, torch,
-#: and the compiler configuration that ``torch.use_deterministic_algorithms`` imports
-#: (with ``torch._dynamo`` and sympy: as much CPU again as torch itself). A fork server
-#: preloads them so that its workers do not each pay for them (``selfnav.pools``).
-TRAINING_IMPORTS = ("selfnav.model.kernels", "torch", "torch._inductor.config")
+#: What a training process imports before its first step, in order: the pins, then
+#: torch. A fork server preloads them so that its workers do not each pay for them
+#: (``selfnav.pools``). Autograd training also imports the compiler configuration that
+#: ``torch.use_deterministic_algorithms`` sets (with ``torch._dynamo`` and sympy: as
+#: much CPU again as torch itself); the hand-written engine, reproduce's, does not.
+TRAINING_IMPORTS = ("selfnav.model.kernels", "torch")
 
 
 def pin_cpu_kernels() -> dict[str, str]:

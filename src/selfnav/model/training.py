@@ -14,7 +14,7 @@ accuracy is the share of images on which the decision rule's pick is safe and
 within ``tie_m`` of the best move's progress.
 
 Determinism: ``torch.manual_seed(seed)``, ``torch.use_deterministic_algorithms``
-and a fixed thread count, and the CPU kernels pinned by :mod:`selfnav.model.kernels`;
+(for autograd) and a fixed thread count, and the CPU kernels pinned by :mod:`selfnav.model.kernels`;
 the same set, seed and threads give bit-identical weights, trained alone
 (:func:`train`) or with a sweep (:func:`train_group`). PyTorch is imported only
 when training runs.
@@ -270,30 +270,40 @@ def _check_group(datas: list, configs: list[TrainConfig], inits: list | None) ->
 
 
 @contextlib.contextmanager
-def _torch_settings(threads: int):
-    """Fixed threads and deterministic kernels while training; restored afterwards.
+def _torch_settings(threads: int, deterministic: bool):
+    """Fixed threads and, with ``deterministic``, deterministic kernels; restored afterwards.
 
+    Autograd needs the deterministic flag. The hand-written engine runs in torch only
+    elementwise ops, a mean and the initialisation, deterministic on the CPU with or
+    without it, so it goes without: the flag imports ``torch._inductor`` (with
+    ``torch._dynamo`` and sympy), seconds of CPU in every process that trains.
     ``fill_uninitialized_memory`` (on by default with deterministic algorithms)
     writes NaN into every new tensor before a kernel overwrites it: it changes
     no result and cost 13 % of a training step here, so it is off.
     """
     import torch
-    import torch.utils.deterministic as det
 
-    previous = (
-        torch.get_num_threads(),
-        torch.are_deterministic_algorithms_enabled(),
-        det.fill_uninitialized_memory,  # type: ignore[attr-defined]
-    )
+    previous_threads = torch.get_num_threads()
     torch.set_num_threads(threads)
-    torch.use_deterministic_algorithms(True)
-    det.fill_uninitialized_memory = False  # type: ignore[attr-defined]
     try:
-        yield
+        if not deterministic:
+            yield
+            return
+        import torch.utils.deterministic as det
+
+        previous = (
+            torch.are_deterministic_algorithms_enabled(),
+            det.fill_uninitialized_memory,  # type: ignore[attr-defined]
+        )
+        torch.use_deterministic_algorithms(True)
+        det.fill_uninitialized_memory = False  # type: ignore[attr-defined]
+        try:
+            yield
+        finally:
+            torch.use_deterministic_algorithms(previous[0])
+            det.fill_uninitialized_memory = previous[1]  # type: ignore[attr-defined]
     finally:
-        torch.set_num_threads(previous[0])
-        torch.use_deterministic_algorithms(previous[1])
-        det.fill_uninitialized_memory = previous[2]  # type: ignore[attr-defined]
+        torch.set_num_threads(previous_threads)
 
 
 def train_group(
@@ -323,7 +333,7 @@ def train_group(
     config = configs[0]
     size = len(datas)
     objective = _Objective(spec, config)
-    with _torch_settings(config.threads):
+    with _torch_settings(config.threads, deterministic=engine == "autograd"):
         members = [
             _member(d, spec, c, objective, init)
             for d, c, init in zip(datas, configs, inits or [None] * size, strict=True)

@@ -45,14 +45,26 @@ def test_reproduce_workers_get_torch_from_the_server():
     assert TRAINING_IMPORTS.index("selfnav.model.kernels") < TRAINING_IMPORTS.index("torch")
 
 
-def test_reproduce_warm_compiles_both_collection_modes_kernels():
-    # What the fork server imports for reproduce: afterwards the random walk's and the
-    # expert's kernels are compiled in this process, so workers forked from it need not.
-    import selfnav.reproduce.warm  # noqa: F401
+WARM = textwrap.dedent(
+    """
     from selfnav.collection.unsupervised import _walk
     from selfnav.controllers.expert import plan
 
-    assert _walk.signatures and plan.signatures
+    before = bool(_walk.signatures or plan.signatures)
+    import selfnav.reproduce.warm  # noqa: F401
+    print(before, bool(_walk.signatures and plan.signatures))
+    """
+)
+
+
+def test_reproduce_warm_compiles_both_collection_modes_kernels():
+    # What the fork server imports for reproduce: afterwards the random walk's and the
+    # expert's kernels are compiled in that process, so workers forked from it need not.
+    # A fresh interpreter: this one may have compiled them in another test.
+    out = subprocess.run(
+        [sys.executable, "-c", WARM], capture_output=True, text=True, check=True, timeout=300
+    ).stdout.split()
+    assert out == ["False", "True"]
 
 
 STARTED = textwrap.dedent(

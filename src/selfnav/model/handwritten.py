@@ -694,14 +694,14 @@ class HandwrittenStep:
 
 
 class FlatSGD:
-    """torch's ``SGD(momentum, weight_decay)`` over the flat buffers of hand-written steps:
-    one compiled loop a network and step instead of a dozen tensor operations."""
+    """torch's ``SGD(momentum, weight_decay)`` over a hand-written step's flat buffers:
+    one compiled loop a step instead of a dozen tensor operations."""
 
     def __init__(
-        self, steps: list[HandwrittenStep], lr: float, momentum: float, weight_decay: float
+        self, step: HandwrittenStep, lr: float, momentum: float, weight_decay: float
     ) -> None:
-        self._steps = steps
-        self._buffers = [np.zeros_like(s.values) for s in steps]
+        self._step = step
+        self._buffer = np.zeros_like(step.values)
         self._settings = (lr, momentum, weight_decay)
         self._first = True
 
@@ -710,6 +710,6 @@ class FlatSGD:
 
     def step(self) -> None:
         lr, momentum, weight_decay = self._settings
-        for s, buf in zip(self._steps, self._buffers, strict=True):
-            _sgd(s.values, s.grads, buf, lr, momentum, weight_decay, self._first)
+        s = self._step
+        _sgd(s.values, s.grads, self._buffer, lr, momentum, weight_decay, self._first)
         self._first = False

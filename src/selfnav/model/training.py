@@ -172,7 +172,8 @@ class _Objective:
 ENGINES = ("handwritten", "autograd")
 #: ``autograd`` keeps single-network training (``selfnav train``) bit for bit what it
 #: was; ``handwritten``, which ``reproduce``'s sweeps use, trains the same networks up
-#: to rounding, 3-3.5x faster (BENCHMARKS.md), with other last bits, which SGD carries on.
+#: to rounding, about 3x faster on one core (BENCHMARKS.md), with other last bits,
+#: which SGD carries on.
 DEFAULT_ENGINE = "autograd"
 
 
@@ -535,7 +536,7 @@ def _optimizer(step: _AutogradStep, config: TrainConfig):
     if isinstance(step, _HandwrittenStep) and config.optimizer == "sgdm":
         from selfnav.model.handwritten import FlatSGD
 
-        return FlatSGD([step.step], config.learning_rate, config.momentum, config.weight_decay)
+        return FlatSGD(step.step, config.learning_rate, config.momentum, config.weight_decay)
     if config.optimizer == "adam":
         return torch.optim.Adam(params, lr=config.learning_rate, weight_decay=config.weight_decay)
     return torch.optim.SGD(

@@ -189,6 +189,16 @@ def fig6_trajectories(plan: Plan, cache: StepCache, path: Path) -> Path:
     return save_png(fig, path, dpi=110)
 
 
+def _drawers(plan: Plan, cache: StepCache) -> dict[str, Callable[[Path], Path]]:
+    """Each figure that needs no results, as a function of the path it goes to."""
+    return {
+        "fig2": lambda path: fig2_images(plan, path),
+        "fig6": lambda path: fig6_trajectories(plan, cache, path),
+        "figA1": lambda path: fig_a1_arena(plan, path),
+        "figA2": lambda path: fig_a2_training(plan, cache, path),
+    }
+
+
 def write_figures(
     plan: Plan,
     cache: StepCache,
@@ -199,12 +209,9 @@ def write_figures(
     """Every figure into ``out`` but those already ``drawn`` (by :class:`EarlyFigures`);
     returns ``{figure: path}`` of all six."""
     late = {
-        "fig2": lambda path: fig2_images(plan, path),
+        **_drawers(plan, cache),
         "fig4": lambda path: fig4_training_bias(results, path),
         "fig5": lambda path: fig5_output_bias(results, path),
-        "fig6": lambda path: fig6_trajectories(plan, cache, path),
-        "figA1": lambda path: fig_a1_arena(plan, path),
-        "figA2": lambda path: fig_a2_training(plan, cache, path),
     }
     files = dict(drawn or {})
     for name, draw in late.items():
@@ -225,20 +232,14 @@ class EarlyFigures:
     """
 
     def __init__(self, plan: Plan, cache: StepCache, out: Path) -> None:
-        self._waits: list[tuple[str, set[str], Callable[[Path], Path]]] = [
-            ("fig2", set(), lambda path: fig2_images(plan, path)),
-            ("figA1", set(), lambda path: fig_a1_arena(plan, path)),
-            (
-                "figA2",
-                {_a2_row(plan).models[0].key},
-                lambda path: fig_a2_training(plan, cache, path),
-            ),
-            (
-                "fig6",
-                {s.key for _, runs in _fig6_panels(plan) for s in runs},
-                lambda path: fig6_trajectories(plan, cache, path),
-            ),
-        ]
+        draw = _drawers(plan, cache)
+        needs: dict[str, set[str]] = {
+            "fig2": set(),
+            "figA1": set(),
+            "figA2": {_a2_row(plan).models[0].key},
+            "fig6": {s.key for _, runs in _fig6_panels(plan) for s in runs},
+        }
+        self._waits = [(name, steps, draw[name]) for name, steps in needs.items()]
         self._out = out
         self._done: set[str] = set()
         self._stopping = False

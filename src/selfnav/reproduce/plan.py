@@ -117,7 +117,7 @@ def train_step(
         "seed": seed,
         "train_profile": profile.train_profile,
         "train_overrides": {k: v for k, v in overrides.items() if v is not None},
-        # The sweeps' engine (issue 13): compiled loops, 2-3x autograd's speed; part of the key.
+        # The sweeps' engine (issue 13): compiled loops, about 3x autograd's speed; in the key.
         "engine": "handwritten",
     }
     return Step("train", f"train {name} seed {seed}", config, (data,))

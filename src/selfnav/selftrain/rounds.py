@@ -198,9 +198,9 @@ def _map_chunks(
 def _training_set(out: Path, upto: int, config: SelfTrainConfig) -> LabelledSet:
     """All rounds' records up to ``upto``, rendered shard by shard (bounded memory)."""
     parts = []
+    rows = int(config.image[0])
     for k in range(upto + 1):
         for _, table in records.iter_shards(out / "data" / f"round-{k:02d}"):
-            rows = int(config.image[0])
             parts.append(labelled_set(table, rows, config.downsampling, seed=0))
     images = np.concatenate([p.images for p in parts])
     safe = np.concatenate([p.safe for p in parts])

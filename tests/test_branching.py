@@ -6,8 +6,14 @@ import numpy as np
 import pytest
 
 from selfnav import Box, Simulator, World
-from selfnav.collection.branching import BranchingLabeller, reference_labels
+from selfnav.collection.branching import (
+    MAX_SAFETY_HORIZON,
+    BranchingLabeller,
+    _circles_clear,
+    reference_labels,
+)
 from selfnav.frames import Pose
+from selfnav.sim import layouts
 from selfnav.sim.compiled import Arena
 
 
@@ -98,3 +104,71 @@ def test_bad_horizon_is_refused(arena_world):
         BranchingLabeller(Arena.build(arena_world), -1)
     with pytest.raises(ValueError, match="horizon"):
         BranchingLabeller(Arena.build(arena_world), 2.5)  # type: ignore[arg-type]
+
+
+@pytest.fixture(scope="module")
+def office_world() -> World:
+    return layouts.generate("office", 1000)
+
+
+def test_a_deeper_safety_horizon_agrees_with_the_brute_force_reference(office_world):
+    # Desk nooks and door jambs: traps a short horizon does not see, a deeper one does.
+    poses = _free_poses(office_world, 40, 5)
+    arena = Arena.build(office_world)
+    deep = BranchingLabeller(arena, 1, 5).label(poses)
+    reference = reference_labels(Simulator(office_world, seed=0), poses, 1, 5)
+    np.testing.assert_array_equal(deep.safe, reference.safe)
+    np.testing.assert_allclose(deep.progress_m, reference.progress_m, rtol=0, atol=1e-9)
+    shallow = BranchingLabeller(arena, 1).label(poses)
+    assert (shallow.safe & ~deep.safe).any()  # the test set holds traps only 5 moves see
+    assert not (deep.safe & ~shallow.safe).any()
+    # Safe moves keep their progress at H; the moves found unsafe lose it and their path.
+    both = deep.safe & shallow.safe
+    np.testing.assert_array_equal(deep.progress_m[both], shallow.progress_m[both])
+    assert not deep.paths[~deep.safe].any()
+    assert (deep.horizon, deep.safety_horizon) == (1, 5)
+
+
+def test_a_clear_lap_proves_survival_and_a_blocked_one_does_not(make_world):
+    # LEFT for ever runs on a circle of 0.95 m: its bumper sweeps radii 0.65 .. 1.25 m
+    # about a centre 0.95 m to the robot's left (here at x = 9.05 m, y = 10 m).
+    arena = Arena.build(make_world(width=20.0, length=40.0))
+    left_centre_post = make_world([Box(9.05, 10.0, 0.3, 0.3)], width=20.0, length=40.0)
+    post_on_the_lap = make_world([Box(9.05, 11.0, 0.3, 0.3)], width=20.0, length=40.0)
+    both_laps_blocked = make_world(
+        [Box(9.05, 11.0, 0.3, 0.3), Box(10.95, 11.0, 0.3, 0.3)], width=20.0, length=40.0
+    )
+
+    def clear(a: Arena) -> bool:
+        return bool(_circles_clear(10.0, 10.0, np.pi / 2, a.moves, a.bumper, a.polygons,
+                                   a.centres, a.radii))  # fmt: skip
+
+    assert clear(arena)
+    assert clear(Arena.build(left_centre_post))  # inside the lap's hole
+    assert clear(Arena.build(post_on_the_lap))  # RIGHT's lap is still free
+    assert not clear(Arena.build(both_laps_blocked))
+
+
+def test_a_closed_room_with_room_to_circle_is_safe_at_any_depth(make_world):
+    # A closed 3.2 m room: no 21 moves fit in it except circling, which the lap proves.
+    walls = [
+        Box(6.6, 4.95, 3.4, 0.1),
+        Box(6.6, 8.25, 3.4, 0.1),
+        Box(4.95, 6.6, 0.1, 3.4),
+        Box(8.25, 6.6, 0.1, 3.4),
+    ]
+    room = Arena.build(make_world(walls, width=20.0, length=40.0))
+    labels = BranchingLabeller(room, 2, MAX_SAFETY_HORIZON).label(
+        np.array([[7.55, 6.6, np.pi / 2]])
+    )
+    assert labels.safe[0, 1]  # LEFT, then LEFT for ever, about the room's centre
+
+
+def test_bad_safety_horizon_is_refused(arena_world):
+    arena = Arena.build(arena_world)
+    with pytest.raises(ValueError, match="safety_horizon must be in 5"):
+        BranchingLabeller(arena, 5, 4)
+    with pytest.raises(ValueError, match="safety_horizon"):
+        BranchingLabeller(arena, 5, MAX_SAFETY_HORIZON + 1)
+    with pytest.raises(ValueError, match="safety_horizon must be an integer"):
+        BranchingLabeller(arena, 5, 7.0)  # type: ignore[arg-type]

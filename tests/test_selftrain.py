@@ -220,3 +220,26 @@ def test_a_min_downsampling_run_trains_and_keeps_a_min_model(tmp_path):
     selftrain(tmp_path / "m", _tiny(rounds=1, downsampling="min"), workers=1)
     assert load_model(tmp_path / "m").spec.downsampling == "min"
     assert CNNController(tmp_path / "m").spec.downsampling == "min"
+
+
+def test_a_deeper_safety_horizon_labels_fewer_moves_safe_on_the_same_states(tmp_path, capsys):
+    from selfnav.data import records
+
+    base = ["selftrain", "--rounds", "1", "--worlds", "1", "--states", "300", "--epochs", "1"]
+    shallow, deep = tmp_path / "h3", tmp_path / "h3s9"
+    assert main([*base, "--out", str(shallow), "--horizon", "3", "--quiet"]) == 0
+    assert main([*base, "--out", str(deep), "--horizon", "3", "--safety-horizon", "9"]) == 0
+    assert "safety_horizon" not in json.loads((shallow / "selftrain.json").read_text())["config"]
+    assert json.loads((deep / "selftrain.json").read_text())["config"]["safety_horizon"] == 9
+    a = records.read_records(shallow / "data" / "round-00")
+    b = records.read_records(deep / "data" / "round-00")
+    assert a.column("x").equals(b.column("x"))  # the same random walk
+    safe_a, safe_b = (np.array(t.column("safe").to_pylist()) for t in (a, b))
+    assert not (safe_b & ~safe_a).any()
+    assert set(b.column("horizon").to_pylist()) == {9}
+    capsys.readouterr()
+    assert (
+        main([*base, "--out", str(tmp_path / "bad"), "--horizon", "5", "--safety-horizon", "4"])
+        == 2
+    )
+    assert "safety_horizon must be in 5.." in capsys.readouterr().err

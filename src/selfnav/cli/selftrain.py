@@ -36,6 +36,15 @@ def register(sub: argparse._SubParsersAction) -> None:
         + ", ".join(f"{name} {c.horizon}" for name, c in PROFILES.items())
         + ")",
     )
+    p.add_argument(
+        "--safety-horizon",
+        type=positive_int,
+        metavar="S",
+        help="a move is labelled safe only if S more moves can follow it without a collision, "
+        "S >= H (profile's: "
+        + ", ".join(f"{name} {c.safety_horizon or c.horizon}" for name, c in PROFILES.items())
+        + ")",
+    )
     p.add_argument("--seed", type=int, default=0, help="seed, >= 0 (0)")
     p.add_argument("--workers", type=positive_int, default=1, metavar="K", help="processes (1)")
     p.add_argument(
@@ -70,6 +79,7 @@ def run(args: argparse.Namespace) -> int:
         args.profile,
         rounds=args.rounds,
         horizon=args.horizon,
+        safety_horizon=args.safety_horizon,
         seed=args.seed,
         worlds_per_round=args.worlds,
         states_per_world=args.states,

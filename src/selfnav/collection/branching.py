@@ -4,14 +4,16 @@ From a recorded state the robot tries each move and searches its continuations
 in simulation (SPEC section 11: the paper's backtracking made exhaustive). With
 horizon ``H``, for each first move ``m``:
 
-* ``m`` is **safe** when some sequence ``m, d1, ..., dH`` of ``H + 1`` moves runs
-  without a collision (the paper's rule: decision k is good once k .. k + H have
+* ``m`` is **safe** when some sequence ``m, d1, ..., dS`` of ``S + 1`` moves runs
+  without a collision (the paper's rule: decision k is good once k .. k + S have
   executed cleanly), or reaches the goal end on the way (the episode ends there);
+  the safety horizon ``S`` is ``H`` unless asked deeper;
 * its **progress** is the most displacement along the goal bearing, from the
-  state, at the end of any such sequence (metres; ``NaN`` when ``m`` is not
-  safe). A sequence that reaches the goal end after ``j`` moves counts as if it
-  went on straight at full speed: its progress there plus ``(H + 1 - j)`` times
-  the longest move, so finishing is never worth less than carrying on.
+  state, at the end of any collision-free sequence of ``H + 1`` moves (metres;
+  ``NaN`` when ``m`` is not safe). A sequence that reaches the goal end after ``j``
+  moves counts as if it went on straight at full speed: its progress there plus
+  ``(H + 1 - j)`` times the longest move, so finishing is never worth less than
+  carrying on.
 
 The search is depth-first and compiled (numba), on the simulator's own move
 kernel (:func:`selfnav.sim.compiled.move`), so a labelled sequence replays
@@ -24,7 +26,13 @@ exactly in :class:`selfnav.sim.simulator.Simulator`. It is exact and still fast:
   fast as the robot can) cannot beat the best sequence found. The bound is a
   true upper bound, so nothing better is ever cut: the result is the exhaustive
   search's (:func:`reference_labels` checks this, in plain Python);
-* only obstacles within reach of the whole tree are tested.
+* only obstacles within reach of the whole tree are tested;
+* a deeper safety horizon is searched apart, for moves safe at ``H`` only, and
+  stops at the first survivor, or at a pose from which turning one way for ever
+  is clear (:func:`_circles_clear`): a proof of survival at any depth. It is what
+  makes ``S`` of 10-20 affordable, and it matters where traps are deep: in the
+  office, a look-ahead of 7 moves still drives into desk nooks and door jambs
+  that 9 moves see (BENCHMARKS.md, "Self-training").
 
 Each move's best sequence is returned too, so a label can be replayed.
 """
@@ -40,10 +48,17 @@ from numpy.typing import NDArray
 
 from selfnav.sim.collision import CIRCLE
 from selfnav.sim.compiled import Arena, at_goal, move
+from selfnav.sim.geometry import point_polygon_distance
 
 #: Bounds are trusted to this many metres: a branch within this of the best is still
 #: searched, so float rounding in the bound never cuts a better sequence.
 _SLACK = 1e-9
+#: A lap is certified clear only this far from every obstacle's grown boundary, metres,
+#: so rounding never certifies one that grazes.
+_LAP_MARGIN_M = 1e-6
+#: Deepest safety horizon: the circling proof keeps deep searches short, but a pose
+#: boxed in without room to circle can still cost up to ``3 ** S`` moves.
+MAX_SAFETY_HORIZON = 20
 
 
 @njit(cache=True)
@@ -151,6 +166,90 @@ def _best_sequence(
 
 
 @njit(cache=True)
+def _turn_radius(moves, decision):  # pragma: no cover - compiled
+    """Radius of a turning move's circle (0 for a straight move or one on the spot)."""
+    linear, angular = moves[decision, 0], moves[decision, 1]
+    return abs(linear / angular) if abs(angular) > 1e-12 and linear > 0.0 else 0.0
+
+
+@njit(cache=True)
+def _circles_clear(x, y, yaw, moves, bumper, P, C, R):  # pragma: no cover - compiled
+    """Whether repeating LEFT, or RIGHT, for ever from this pose never collides.
+
+    Repeated moves of one kind run on one circle, so a circular bumper sweeps one
+    annulus of radii ``rho -+ r``; the distances from the circle's centre to a convex
+    obstacle fill ``[nearest, farthest corner]``, so it misses the annulus when that
+    interval lies wholly inside or outside it.
+    """
+    if bumper[0] != CIRCLE:
+        return False
+    r = bumper[1]
+    c, s = math.cos(yaw), math.sin(yaw)
+    for decision in (2, 3):
+        rho = _turn_radius(moves, decision)
+        if rho <= r:
+            continue
+        signed = moves[decision, 0] / moves[decision, 1]
+        cx, cy = x - signed * s, y + signed * c
+        outer, inner = rho + r + _LAP_MARGIN_M, rho - r - _LAP_MARGIN_M
+        clear = True
+        for k in range(P.shape[0]):
+            if math.hypot(C[k, 0] - cx, C[k, 1] - cy) - R[k] > outer:
+                continue
+            if point_polygon_distance(cx, cy, P[k]) > outer:
+                continue
+            farthest = 0.0
+            for v in range(P.shape[1]):
+                farthest = max(farthest, math.hypot(P[k, v, 0] - cx, P[k, v, 1] - cy))
+            if farthest < inner:
+                continue
+            clear = False
+            break
+        if clear:
+            return True
+    return False
+
+
+@njit(cache=True)
+def _survives(
+    x, y, yaw, first, more, moves, bumper, P, C, R, goal, scratch, current
+):  # pragma: no cover - compiled
+    """Whether move ``first`` and then ``more`` moves can all run without a collision.
+
+    Depth-first, stopping at the first survivor, at the goal end, or at a pose whose
+    lap is clear (:func:`_circles_clear`). ``scratch`` (more + 2, 3) and ``current``
+    (more + 2,) are work space.
+    """
+    hit, x1, y1, yaw1 = move(x, y, yaw, first, moves, bumper, P, C, R)
+    if hit:
+        return False
+    if more == 0 or at_goal(x1, y1, goal) or _circles_clear(x1, y1, yaw1, moves, bumper, P, C, R):
+        return True
+    scratch[1, 0], scratch[1, 1], scratch[1, 2] = x1, y1, yaw1
+    current[1] = 0
+    level = 1
+    while level >= 1:
+        if current[level] == 3:
+            level -= 1
+            continue
+        current[level] += 1
+        hit, nx, ny, nyaw = move(
+            scratch[level, 0], scratch[level, 1], scratch[level, 2], current[level], moves,
+            bumper, P, C, R,
+        )  # fmt: skip
+        if hit:
+            continue
+        if level == more or at_goal(nx, ny, goal):
+            return True
+        if _circles_clear(nx, ny, nyaw, moves, bumper, P, C, R):
+            return True
+        level += 1
+        scratch[level, 0], scratch[level, 1], scratch[level, 2] = nx, ny, nyaw
+        current[level] = 0
+    return False
+
+
+@njit(cache=True)
 def _near(x, y, reach, polygons, centres, radii):  # pragma: no cover - compiled
     keep = np.empty(polygons.shape[0], dtype=np.bool_)
     for k in range(polygons.shape[0]):
@@ -160,23 +259,51 @@ def _near(x, y, reach, polygons, centres, radii):  # pragma: no cover - compiled
 
 @njit(cache=True, parallel=True)
 def label_many(
-    poses, horizon, moves, bumper, polygons, centres, radii, goal, chords, progress, paths
+    poses,
+    horizon,
+    safety_horizon,
+    moves,
+    bumper,
+    polygons,
+    centres,
+    radii,
+    goal,
+    chords,
+    progress,
+    paths,
 ):  # pragma: no cover - compiled
-    """Fill ``progress`` (n, 3) and ``paths`` (n, 3, horizon + 1) for poses (n, 3)."""
+    """Fill ``progress`` (n, 3) and ``paths`` (n, 3, horizon + 1) for poses (n, 3).
+
+    A move safe at ``horizon`` but not at a deeper ``safety_horizon`` gets ``NaN``.
+    """  # fmt: skip
     longest = max(moves[1, 0], max(moves[2, 0], moves[3, 0]))
     extent = bumper[1] if bumper[0] == CIRCLE else math.hypot(bumper[2], bumper[3])
     reach = (horizon + 1) * longest + extent + 0.1
+    deep = safety_horizon > horizon
+    # The deep search's poses lie within S moves, each with a lap around it.
+    lap = 2.0 * max(_turn_radius(moves, 2), _turn_radius(moves, 3))
+    deep_reach = (safety_horizon + 1) * longest + lap + extent + 0.1
     for i in prange(poses.shape[0]):
         x, y, yaw = poses[i, 0], poses[i, 1], poses[i, 2]
         P, C, R = _near(x, y, reach, polygons, centres, radii)
-        scratch = np.empty((horizon + 2, 3))
-        current = np.zeros(horizon + 2, dtype=np.int64)
+        scratch = np.empty((max(horizon, safety_horizon) + 2, 3))
+        current = np.zeros(max(horizon, safety_horizon) + 2, dtype=np.int64)
         order = np.zeros((horizon + 2, 3), dtype=np.int64)
         for m in range(3):
             progress[i, m] = _best_sequence(
                 x, y, yaw, m + 1, horizon, moves, bumper, P, C, R, goal, chords, paths[i, m],
                 scratch, current, order,
             )  # fmt: skip
+        if not deep:
+            continue
+        DP, DC, DR = _near(x, y, deep_reach, polygons, centres, radii)
+        for m in range(3):
+            if progress[i, m] == progress[i, m] and not _survives(
+                x, y, yaw, m + 1, safety_horizon, moves, bumper, DP, DC, DR, goal, scratch,
+                current,
+            ):  # fmt: skip
+                progress[i, m] = math.nan
+                paths[i, m, :] = 0
 
 
 def move_chords(moves: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -201,12 +328,15 @@ class Labels:
         paths: (n, 3, horizon + 1) the best sequence for each first move (decision
             numbers, 0 where none).
         horizon: ``H``.
+        safety_horizon: ``S``, the moves a safe move is known to be followed by
+            without a collision (``H`` unless the labeller was asked deeper).
     """
 
     safe: NDArray[np.bool_]
     progress_m: NDArray[np.float64]
     paths: NDArray[np.int8]
     horizon: int
+    safety_horizon: int
 
 
 class BranchingLabeller:
@@ -215,15 +345,17 @@ class BranchingLabeller:
     Args:
         arena: the world laid out for the kernels (:meth:`Arena.build`).
         horizon: ``H``, moves searched after the first (the paper's 5).
+        safety_horizon: ``S`` >= ``H``, moves that must follow a safe move (None: ``H``).
     """
 
-    def __init__(self, arena: Arena, horizon: int = 5) -> None:
-        if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)):
-            raise ValueError(f"horizon must be an integer, got {horizon!r}")
-        if not 0 <= horizon <= 12:
-            raise ValueError(f"horizon must be in 0..12, got {horizon}")
+    def __init__(self, arena: Arena, horizon: int = 5, safety_horizon: int | None = None) -> None:
+        self.horizon = _checked("horizon", horizon, 0, 12)
+        self.safety_horizon = (
+            self.horizon
+            if safety_horizon is None
+            else _checked("safety_horizon", safety_horizon, self.horizon, MAX_SAFETY_HORIZON)
+        )
         self.arena = arena
-        self.horizon = int(horizon)
         self._chords = move_chords(arena.moves)
 
     def label(self, poses: NDArray[np.float64]) -> Labels:
@@ -238,6 +370,7 @@ class BranchingLabeller:
             label_many(
                 poses,
                 self.horizon,
+                self.safety_horizon,
                 a.moves,
                 a.bumper,
                 a.polygons,
@@ -248,17 +381,35 @@ class BranchingLabeller:
                 progress,
                 paths,
             )
-        return Labels(~np.isnan(progress), progress, paths.astype(np.int8), self.horizon)
+        return Labels(
+            ~np.isnan(progress),
+            progress,
+            paths.astype(np.int8),
+            self.horizon,
+            self.safety_horizon,
+        )
 
 
-def reference_labels(sim, poses: NDArray[np.float64], horizon: int) -> Labels:
+def _checked(name: str, value: object, low: int, high: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise ValueError(f"{name} must be an integer, got {value!r}")
+    if not low <= value <= high:
+        raise ValueError(f"{name} must be in {low}..{high}, got {value}")
+    return int(value)
+
+
+def reference_labels(
+    sim, poses: NDArray[np.float64], horizon: int, safety_horizon: int | None = None
+) -> Labels:
     """The same labels by brute force in plain Python: every sequence, no pruning.
 
     Level by level, every live branch is stepped with each of the three moves
     through :meth:`selfnav.sim.simulator.Simulator.step_many` (the simulator's public
-    batch API); it is slow (``3 ** (H + 1)`` branches a move) and only for checking
+    batch API); it is slow (``3 ** (H + 1)`` branches a move, ``3 ** (S + 1)`` with a
+    deeper safety horizon, searched with no lap proof) and only for checking
     :class:`BranchingLabeller`. No witness paths.
     """
+    safety_horizon = horizon if safety_horizon is None else safety_horizon
     gx, gy, limit = Arena.build(sim.world, sim.robot, sim.goal_bearing_deg).goal
     longest = float(move_chords(sim.robot.move_table())[0])
     total = horizon + 1
@@ -285,6 +436,24 @@ def reference_labels(sim, poses: NDArray[np.float64], horizon: int) -> Labels:
                 choice = np.tile(np.array([1, 2, 3]), len(ends[~goal]))
                 if not len(live):
                     break
-            progress[i, first - 1] = best if best > -math.inf else math.nan
+            deep_safe = safety_horizon <= horizon or _reference_survives(
+                sim, start, first, safety_horizon + 1, gx, gy, limit
+            )
+            progress[i, first - 1] = best if best > -math.inf and deep_safe else math.nan
     paths = np.zeros((len(poses), 3, total), dtype=np.int8)
-    return Labels(~np.isnan(progress), progress, paths, horizon)
+    return Labels(~np.isnan(progress), progress, paths, horizon, safety_horizon)
+
+
+def _reference_survives(sim, start, first: int, total: int, gx, gy, limit) -> bool:
+    """Whether some ``total`` moves starting with ``first`` run clean or reach the goal end."""
+    live, choice = start[None].copy(), np.array([first])
+    for _ in range(total):
+        ends, hit, _ = sim.step_many(live, choice)
+        ends = ends[~hit]
+        if (gx * ends[:, 0] + gy * ends[:, 1] >= limit).any():
+            return True
+        if not len(ends):
+            return False
+        live = np.repeat(ends, 3, axis=0)
+        choice = np.tile(np.array([1, 2, 3]), len(ends))
+    return True

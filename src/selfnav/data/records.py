@@ -31,8 +31,9 @@ The columns (:data:`SCHEMA`; every one required):
                                                STRAIGHT, LEFT, RIGHT has a collision-free
                                                continuation of ``horizon`` more moves
 ``progress_m``      fixed_size_list<float32>   best progress along the goal bearing
-                    [3]                        after each move (metres, NaN if unsafe)
-``horizon``         int64                      the labels' horizon (null: unlabelled)
+                    [3]                        after each move (metres, NaN if unsafe),
+                                               within the run's progress horizon
+``horizon``         int64                      ``safe``'s horizon (null: unlabelled)
 ==================  =========================  ========================================
 
 Version 2 added the last three columns. ``selfnav-records/1`` shards (without

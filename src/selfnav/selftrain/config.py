@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
+from selfnav.collection.branching import MAX_SAFETY_HORIZON
 from selfnav.data.images import Downsample
 from selfnav.model.spec import DecisionRule
 from selfnav.model.training import TrainConfig
@@ -40,6 +41,10 @@ class SelfTrainConfig:
         rounds: ``K``: round 0 labels states of a random walk; round k >= 1 those the
             network of round k - 1 visits.
         horizon: ``H`` of the branching labels.
+        safety_horizon: ``S`` >= ``H``: a move is labelled safe only if ``S`` more
+            moves can follow it without a collision (None: ``H``). Progress is still
+            searched ``H`` moves deep. Deeper safety is cheap (a clear lap ends the
+            search) and sees the office's desk nooks that 7 moves miss.
         seed: seeds worlds, driving and training.
         image: ``2x67`` (compass row and lidar) or ``1x67``.
         downsampling: how the image's 67 pixels take the 667 beams: ``stride`` (every
@@ -64,6 +69,7 @@ class SelfTrainConfig:
 
     rounds: int = 3
     horizon: int = 5
+    safety_horizon: int | None = None
     seed: int = 0
     image: str = "2x67"
     downsampling: Downsample = "stride"
@@ -92,6 +98,12 @@ class SelfTrainConfig:
             raise ValueError(f"rounds must be >= 1, got {self.rounds}")
         if not 1 <= self.horizon <= 12:
             raise ValueError(f"horizon must be in 1..12, got {self.horizon}")
+        deepest = MAX_SAFETY_HORIZON
+        if self.safety_horizon is not None and not self.horizon <= self.safety_horizon <= deepest:
+            raise ValueError(
+                f"safety_horizon must be in {self.horizon}..{deepest} (horizon..), "
+                f"got {self.safety_horizon}"
+            )
         if self.worlds_per_round < 1 or self.states_per_world < 100:
             raise ValueError("need worlds_per_round >= 1 and states_per_world >= 100")
         if not check_kinds(self.layouts, "layouts"):
@@ -112,8 +124,12 @@ class SelfTrainConfig:
     def to_dict(self) -> dict[str, Any]:
         out = asdict(self)
         out["layouts"] = list(self.layouts)
-        if self.downsampling == "stride":  # only when set: older runs keep their config
-            del out["downsampling"]  # (``--resume``, reproduce's cached steps)
+        # Written only when set: older runs keep their config (``--resume``, reproduce's
+        # cached steps).
+        if self.downsampling == "stride":
+            del out["downsampling"]
+        if self.safety_horizon is None:
+            del out["safety_horizon"]
         return out
 
     def world_of(self, round_index: int, world_index: int) -> tuple[str, int]:

@@ -109,7 +109,8 @@ def label_chunk(
             epsilon=config.epsilon,
             starts=config.policy_starts,
         )
-    labels = BranchingLabeller(Arena.build(world), config.horizon).label(visits.poses)
+    labeller = BranchingLabeller(Arena.build(world), config.horizon, config.safety_horizon)
+    labels = labeller.label(visits.poses)
     taken = visits.decisions.astype(np.intp) - 1
     good = labels.safe[np.arange(len(taken)), taken]
     table = records.decision_table(
@@ -126,7 +127,7 @@ def label_chunk(
         steps=visits.steps,
         safe=labels.safe,
         progress_m=labels.progress_m,
-        horizon=config.horizon,
+        horizon=labels.safety_horizon,
     )
     stats = {
         "round": round_index,

@@ -1,11 +1,14 @@
 """Branching labeller speed: labelled states/s at horizon H, 1 and 2 threads.
 
-States are uniform free poses with uniform yaws on the default arena (seed 0);
-each is labelled with all three moves (safe, progress, best sequence). Every
-figure is the best of ``--repeats`` runs after a warm-up call (numba JIT).
+States are uniform free poses with uniform yaws on the default arena (seed 0),
+or on one generated world of ``--kind``; each is labelled with all three moves
+(safe, progress, best sequence), and with ``--safety-horizons`` also searched
+that deep for safety. Every figure is the best of ``--repeats`` runs after a
+warm-up call (numba JIT).
 
     .venv/bin/python benchmarks/bench_label.py              # H = 5, 20,000 states
     .venv/bin/python benchmarks/bench_label.py --horizons 3 5 7
+    .venv/bin/python benchmarks/bench_label.py --kind office --horizons 7 --safety-horizons 14
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ import numpy as np
 
 from selfnav import World
 from selfnav.collection.branching import BranchingLabeller
+from selfnav.sim import layouts
 from selfnav.sim.compiled import Arena
 
 
@@ -36,16 +40,23 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--states", type=int, default=20_000)
     parser.add_argument("--horizons", type=int, nargs="+", default=[5])
+    parser.add_argument(
+        "--safety-horizons", type=int, nargs="+", default=[], help="also these S >= H"
+    )
+    parser.add_argument("--kind", choices=layouts.KINDS, default="arena")
+    parser.add_argument("--world-seed", type=int, default=0)
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
-    world = World.generate(seed=0)
+    world = layouts.generate(args.kind, args.world_seed)
     arena = Arena.build(world)
     poses = free_poses(world, args.states)
     rows = []
+    depths = [(h, None) for h in args.horizons]
+    depths += [(h, s) for h in args.horizons for s in args.safety_horizons if s >= h]
     for threads in (1, 2):
         numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
-        for horizon in args.horizons:
-            labeller = BranchingLabeller(arena, horizon)
+        for horizon, safety in depths:
+            labeller = BranchingLabeller(arena, horizon, safety)
             labeller.label(poses[:10])
             best = 0.0
             for _ in range(args.repeats):
@@ -55,7 +66,9 @@ def main() -> None:
             rows.append(
                 {
                     "threads": threads,
+                    "kind": args.kind,
                     "horizon": horizon,
+                    "safety_horizon": labeller.safety_horizon,
                     "states_per_s": round(best),
                     "safe_share": labels.safe.mean(axis=0).round(3).tolist(),
                 }

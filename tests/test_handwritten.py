@@ -143,6 +143,21 @@ print("torch._inductor" in sys.modules, torch.are_deterministic_algorithms_enabl
     assert out.stdout.split() == [here, "False", "False"]
 
 
+#: The tiny network's weights (sha256 over the sorted tensors) since the engine became
+#: reproduce's (train3): a faster loop must keep every sum's order, so these bits.
+ENGINE_DIGESTS = {
+    1: "e906cd5920599f719a8993dd22a0160f065f80c0310fe8bb20e595abcdd337b9",
+    2: "91f48d4b089d2472d8130b0acf0483f741ed8fe9d8d93d09e6530f599c817462",
+}
+
+
+@pytest.mark.parametrize("rows", [1, 2])
+def test_the_handwritten_engine_keeps_its_weights_bit_for_bit(rows):
+    data = build_training_set(make_records(120, seed=11), rows=rows, per_decision=160, seed=1)
+    tensors = train(data, ModelSpec(rows=rows), TINY, engine="handwritten").tensors
+    assert _digest(tensors) == ENGINE_DIGESTS[rows]
+
+
 @pytest.mark.parametrize("rows", [1, 2])
 def test_a_handwritten_group_trains_each_network_as_alone_bit_for_bit(rows):
     records = make_records(120, seed=11)

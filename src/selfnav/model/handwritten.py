@@ -6,10 +6,14 @@ Autograd runs this network as some forty small kernels a step, each with its own
 dispatch and layout conversions, a full 3x3 convolution where a two-row or a 1x3
 one does, and matrix products on skinny shapes (9 or 24 inputs, 8 or 16 outputs)
 that run at a few GFLOP/s. Here each layer is one numba loop over *batch-last* maps,
-``(rows, width, channels, n)``: every innermost loop runs over the n images of the
-mini-batch, elementwise, so it vectorises without reordering any sum; a
-convolution skips the taps that meet its zero padding and sums each channel's
-values for batch norm's mean while its outputs are in cache; batch norm, max
+``(rows, channels, width, n)``: every innermost loop runs over the n images of the
+mini-batch (a convolution's over a whole map row, columns and images, at once),
+elementwise, so it vectorises without reordering any sum; a channel's row is one
+contiguous run (a layout with the channels next to the images put a map's columns
+4 KB apart, on a few cache sets). A convolution skips the taps that meet its zero
+padding and sums each channel's values for batch norm's mean while its outputs are
+in cache; the kernel gradient takes four columns per load and store of its per-image
+sums, two output channels and three column taps per load of its inputs; batch norm, max
 pooling and ReLU are one pass each way (one more for the batch variance), the
 pooling windows' argmax kept for the backward pass. Pooling comes before ReLU, as in
 the module (the same values and gradients); the conv biases stay parameters (batch
@@ -45,7 +49,7 @@ from numba import njit
 from selfnav.model.spec import BN_EPS
 
 # Compiled loops: excluded from coverage, which cannot see inside them. Maps are
-# batch-last, (rows, width, channels, n): every innermost loop runs over the n images
+# batch-last, (rows, channels, width, n): every innermost loop runs over the n images
 # of the mini-batch, elementwise, so it vectorises without reordering any sum. They
 # index elements directly: a view made inside a loop costs reference counting.
 
@@ -71,150 +75,202 @@ def _add4(acc, w0, w1, w2, w3, v0, v1, v2, v3):  # pragma: no cover - compiled
     return (((acc + w0 * v0) + w1 * v1) + w2 * v2) + w3 * v3
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _tap_span(dc, span, n):  # pragma: no cover - compiled
+    """The flat (column, image) range of a map row whose column tap dc stays inside it:
+    a tap left of the first column or right of the last meets the zero padding."""
+    return (n if dc == 0 else 0), (span - n if dc == 2 else span)
+
+
 @njit(cache=True, nogil=True)
 def _conv_forward(x, w, b, y, sums):  # pragma: no cover - compiled
-    """'Same' convolution: x (rows, width, cin, n), w (cout, cin, kh, 3) -> y; cout even.
+    """'Same' convolution: x (rows, cin, width, n), w (cout, cin, kh, 3) -> y; cout even.
 
-    Taps that meet the zero padding are skipped; two output channels share each load,
-    four input channels each load and store of an output (in the order of one at a
-    time). ``sums`` (cout, n) gets each channel's per-image sum over the map, in row
-    order (what batch norm's mean needs), while the outputs are in cache.
+    Each tap runs over a whole map row at once, its columns and images one flat
+    contiguous range (the taps that meet the zero padding left out); two output
+    channels share each load, four input channels each load and store of an output;
+    every output sums its terms in the order of one tap and channel at a time.
+    ``sums`` (cout, n) gets each channel's per-image sum over the map, in row order
+    (what batch norm's mean needs), while the row is in cache.
     """
-    rows, width, cin, n = x.shape
+    rows, cin, width, n = x.shape
     cout, _, kh, _ = w.shape
     ph = kh // 2
     c4 = cin - cin % 4
+    span = width * n
+    xf = x.reshape((rows, cin, span))
+    yf = y.reshape((rows, cout, span))
     for o in range(cout):
         for j in range(n):
             sums[o, j] = 0.0
     for r in range(rows):
-        for col in range(width):
-            for o in range(0, cout, 2):
-                b0, b1 = b[o], b[o + 1]
+        for o in range(0, cout, 2):
+            b0, b1 = b[o], b[o + 1]
+            for t in range(span):
+                yf[r, o, t] = b0
+                yf[r, o + 1, t] = b1
+            for dr in range(kh):
+                rr = r + dr - ph
+                if rr < 0 or rr >= rows:
+                    continue
+                for dc in range(3):
+                    lo, hi = _tap_span(dc, span, n)
+                    # Unsigned offsets: numba then checks no index for wraparound.
+                    yo, xo, m = np.uint64(lo), np.uint64(lo + (dc - 1) * n), np.uint64(hi - lo)
+                    for c in range(0, c4, 4):
+                        p0, p1 = w[o, c, dr, dc], w[o, c + 1, dr, dc]
+                        p2, p3 = w[o, c + 2, dr, dc], w[o, c + 3, dr, dc]
+                        q0, q1 = w[o + 1, c, dr, dc], w[o + 1, c + 1, dr, dc]
+                        q2, q3 = w[o + 1, c + 2, dr, dc], w[o + 1, c + 3, dr, dc]
+                        for i in range(m):
+                            v0, v1 = xf[rr, c, xo + i], xf[rr, c + 1, xo + i]
+                            v2, v3 = xf[rr, c + 2, xo + i], xf[rr, c + 3, xo + i]
+                            yf[r, o, yo + i] = _add4(
+                                yf[r, o, yo + i], p0, p1, p2, p3, v0, v1, v2, v3
+                            )
+                            yf[r, o + 1, yo + i] = _add4(
+                                yf[r, o + 1, yo + i], q0, q1, q2, q3, v0, v1, v2, v3
+                            )
+                    for c in range(c4, cin):
+                        w0 = w[o, c, dr, dc]
+                        w1 = w[o + 1, c, dr, dc]
+                        for i in range(m):
+                            v = xf[rr, c, xo + i]
+                            yf[r, o, yo + i] += w0 * v
+                            yf[r, o + 1, yo + i] += w1 * v
+            for col in range(width):
                 for j in range(n):
-                    y[r, col, o, j] = b0
-                    y[r, col, o + 1, j] = b1
-                for dr in range(kh):
-                    rr = r + dr - ph
-                    if rr < 0 or rr >= rows:
-                        continue
-                    for dc in range(3):
-                        cc = col + dc - 1
-                        if cc < 0 or cc >= width:
-                            continue
-                        for c in range(0, c4, 4):
-                            p0, p1 = w[o, c, dr, dc], w[o, c + 1, dr, dc]
-                            p2, p3 = w[o, c + 2, dr, dc], w[o, c + 3, dr, dc]
-                            q0, q1 = w[o + 1, c, dr, dc], w[o + 1, c + 1, dr, dc]
-                            q2, q3 = w[o + 1, c + 2, dr, dc], w[o + 1, c + 3, dr, dc]
-                            for j in range(n):
-                                v0, v1 = x[rr, cc, c, j], x[rr, cc, c + 1, j]
-                                v2, v3 = x[rr, cc, c + 2, j], x[rr, cc, c + 3, j]
-                                y[r, col, o, j] = _add4(
-                                    y[r, col, o, j], p0, p1, p2, p3, v0, v1, v2, v3
-                                )
-                                y[r, col, o + 1, j] = _add4(
-                                    y[r, col, o + 1, j], q0, q1, q2, q3, v0, v1, v2, v3
-                                )
-                        for c in range(c4, cin):
-                            w0 = w[o, c, dr, dc]
-                            w1 = w[o + 1, c, dr, dc]
-                            for j in range(n):
-                                v = x[rr, cc, c, j]
-                                y[r, col, o, j] += w0 * v
-                                y[r, col, o + 1, j] += w1 * v
-                for j in range(n):
-                    sums[o, j] += y[r, col, o, j]
-                    sums[o + 1, j] += y[r, col, o + 1, j]
+                    sums[o, j] += y[r, o, col, j]
+                    sums[o + 1, j] += y[r, o + 1, col, j]
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _wgrad_column(x, dy, part, r, rr, c, o, col, lo, hi):  # pragma: no cover - compiled
+    """One output column's terms of :func:`_conv_weight_grad`, column taps lo..hi - 1."""
+    n = x.shape[3]
+    for dc in range(lo, hi):
+        cc = col + dc - 1
+        for j in range(n):
+            v = x[rr, c, cc, j]
+            part[dc, j] += v * dy[r, o, col, j]
+            part[3 + dc, j] += v * dy[r, o + 1, col, j]
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _wgrad_block(x, dy, part, r, rr, c, o, col):  # pragma: no cover - compiled
+    """Output columns col..col + 3 (none at the border) of :func:`_conv_weight_grad`: four
+    terms into each of the six sums per load and store, in the order of one at a time."""
+    n = x.shape[3]
+    for j in range(n):
+        xm, x0 = x[rr, c, col - 1, j], x[rr, c, col, j]
+        x1, x2 = x[rr, c, col + 1, j], x[rr, c, col + 2, j]
+        x3, x4 = x[rr, c, col + 3, j], x[rr, c, col + 4, j]
+        a0, a1 = dy[r, o, col, j], dy[r, o, col + 1, j]
+        a2, a3 = dy[r, o, col + 2, j], dy[r, o, col + 3, j]
+        b0, b1 = dy[r, o + 1, col, j], dy[r, o + 1, col + 1, j]
+        b2, b3 = dy[r, o + 1, col + 2, j], dy[r, o + 1, col + 3, j]
+        part[0, j] = _add4(part[0, j], xm, x0, x1, x2, a0, a1, a2, a3)
+        part[1, j] = _add4(part[1, j], x0, x1, x2, x3, a0, a1, a2, a3)
+        part[2, j] = _add4(part[2, j], x1, x2, x3, x4, a0, a1, a2, a3)
+        part[3, j] = _add4(part[3, j], xm, x0, x1, x2, b0, b1, b2, b3)
+        part[4, j] = _add4(part[4, j], x0, x1, x2, x3, b0, b1, b2, b3)
+        part[5, j] = _add4(part[5, j], x1, x2, x3, x4, b0, b1, b2, b3)
 
 
 @njit(cache=True, nogil=True)
 def _conv_weight_grad(x, dy, dw, db, part):  # pragma: no cover - compiled
-    """Gradients of the kernel dw (cout, cin, kh, 3) and bias db from dy (rows, width, cout, n).
+    """Gradients of the kernel dw (cout, cin, kh, 3) and bias db from dy (rows, cout, width, n).
 
-    ``part`` (2, n) is work space: two output channels' sums per image, which share
-    each load of the input.
+    ``part`` (6, n) is work space: the per-image sums of two output channels' three
+    column taps, which share each load of the input and of dy; each sum runs over the
+    map in row order, a column at a time (taps that meet the padding skipped), four
+    columns per load and store where no tap meets it.
     """
-    rows, width, cin, n = x.shape
+    rows, cin, width, n = x.shape
     kh = dw.shape[2]
-    cout = dy.shape[2]
+    cout = dy.shape[1]
     ph = kh // 2
+    last = width - 1
     for o in range(0, cout, 2):  # outermost: the output channels' gradients stay in cache
         for dr in range(kh):
-            for dc in range(3):
-                for c in range(cin):
+            for c in range(cin):
+                for q in range(6):
                     for j in range(n):
-                        part[0, j] = 0.0
-                        part[1, j] = 0.0
-                    for r in range(rows):
-                        rr = r + dr - ph
-                        if rr < 0 or rr >= rows:
-                            continue
-                        for col in range(width):
-                            cc = col + dc - 1
-                            if cc < 0 or cc >= width:
-                                continue
-                            for j in range(n):
-                                v = x[rr, cc, c, j]
-                                part[0, j] += v * dy[r, col, o, j]
-                                part[1, j] += v * dy[r, col, o + 1, j]
-                    dw[o, c, dr, dc] = _lane_sum(part, 0)
-                    dw[o + 1, c, dr, dc] = _lane_sum(part, 1)
+                        part[q, j] = 0.0
+                for r in range(rows):
+                    rr = r + dr - ph
+                    if rr < 0 or rr >= rows:
+                        continue
+                    if last == 0:
+                        _wgrad_column(x, dy, part, r, rr, c, o, 0, 1, 2)
+                        continue
+                    _wgrad_column(x, dy, part, r, rr, c, o, 0, 1, 3)
+                    blocked = 1 + (last - 1) // 4 * 4  # columns 1 .. blocked - 1 in blocks
+                    for col in range(1, blocked, 4):
+                        _wgrad_block(x, dy, part, r, rr, c, o, col)
+                    for col in range(blocked, last):
+                        _wgrad_column(x, dy, part, r, rr, c, o, col, 0, 3)
+                    _wgrad_column(x, dy, part, r, rr, c, o, last, 0, 2)
+                for dc in range(3):
+                    dw[o, c, dr, dc] = _lane_sum(part, dc)
+                    dw[o + 1, c, dr, dc] = _lane_sum(part, 3 + dc)
     for o in range(cout):
         for j in range(n):
             part[0, j] = 0.0
         for r in range(rows):
             for col in range(width):
                 for j in range(n):
-                    part[0, j] += dy[r, col, o, j]
+                    part[0, j] += dy[r, o, col, j]
         db[o] = _lane_sum(part, 0)
 
 
 @njit(cache=True, nogil=True)
 def _conv_input_grad(dy, w, dx):  # pragma: no cover - compiled
-    """Gradient of the input dx (rows, width, cin, n) from dy, w (cout, cin, kh, 3); cin even.
+    """Gradient of the input dx (rows, cin, width, n) from dy, w (cout, cin, kh, 3); cin even.
 
-    Four output channels' terms each load and store of dx, in the order of one at a time.
+    As :func:`_conv_forward`, a tap over a whole row at once; four output channels'
+    terms each load and store of dx, in the order of one tap and channel at a time.
     """
-    rows, width, cin, n = dx.shape
+    rows, cin, width, n = dx.shape
     cout, _, kh, _ = w.shape
     ph = kh // 2
     o4 = cout - cout % 4
+    span = width * n
+    dyf = dy.reshape((rows, cout, span))
+    dxf = dx.reshape((rows, cin, span))
     for rr in range(rows):
-        for cc in range(width):
-            for c in range(0, cin, 2):
-                for j in range(n):
-                    dx[rr, cc, c, j] = 0.0
-                    dx[rr, cc, c + 1, j] = 0.0
-                for dr in range(kh):
-                    r = rr - dr + ph
-                    if r < 0 or r >= rows:
-                        continue
-                    for dc in range(3):
-                        col = cc - dc + 1
-                        if col < 0 or col >= width:
-                            continue
-                        for o in range(0, o4, 4):
-                            p0, p1 = w[o, c, dr, dc], w[o + 1, c, dr, dc]
-                            p2, p3 = w[o + 2, c, dr, dc], w[o + 3, c, dr, dc]
-                            q0, q1 = w[o, c + 1, dr, dc], w[o + 1, c + 1, dr, dc]
-                            q2, q3 = w[o + 2, c + 1, dr, dc], w[o + 3, c + 1, dr, dc]
-                            for j in range(n):
-                                g0, g1 = dy[r, col, o, j], dy[r, col, o + 1, j]
-                                g2, g3 = dy[r, col, o + 2, j], dy[r, col, o + 3, j]
-                                dx[rr, cc, c, j] = _add4(
-                                    dx[rr, cc, c, j], p0, p1, p2, p3, g0, g1, g2, g3
-                                )
-                                dx[rr, cc, c + 1, j] = _add4(
-                                    dx[rr, cc, c + 1, j], q0, q1, q2, q3, g0, g1, g2, g3
-                                )
-                        for o in range(o4, cout):
-                            w0 = w[o, c, dr, dc]
-                            w1 = w[o, c + 1, dr, dc]
-                            for j in range(n):
-                                g = dy[r, col, o, j]
-                                dx[rr, cc, c, j] += w0 * g
-                                dx[rr, cc, c + 1, j] += w1 * g
+        for c in range(0, cin, 2):
+            for t in range(span):
+                dxf[rr, c, t] = 0.0
+                dxf[rr, c + 1, t] = 0.0
+            for dr in range(kh):
+                r = rr - dr + ph
+                if r < 0 or r >= rows:
+                    continue
+                for dc in range(3):
+                    lo, hi = _tap_span(2 - dc, span, n)
+                    xo, go, m = np.uint64(lo), np.uint64(lo + (1 - dc) * n), np.uint64(hi - lo)
+                    for o in range(0, o4, 4):
+                        p0, p1 = w[o, c, dr, dc], w[o + 1, c, dr, dc]
+                        p2, p3 = w[o + 2, c, dr, dc], w[o + 3, c, dr, dc]
+                        q0, q1 = w[o, c + 1, dr, dc], w[o + 1, c + 1, dr, dc]
+                        q2, q3 = w[o + 2, c + 1, dr, dc], w[o + 3, c + 1, dr, dc]
+                        for i in range(m):
+                            g0, g1 = dyf[r, o, go + i], dyf[r, o + 1, go + i]
+                            g2, g3 = dyf[r, o + 2, go + i], dyf[r, o + 3, go + i]
+                            dxf[rr, c, xo + i] = _add4(
+                                dxf[rr, c, xo + i], p0, p1, p2, p3, g0, g1, g2, g3
+                            )
+                            dxf[rr, c + 1, xo + i] = _add4(
+                                dxf[rr, c + 1, xo + i], q0, q1, q2, q3, g0, g1, g2, g3
+                            )
+                    for o in range(o4, cout):
+                        w0 = w[o, c, dr, dc]
+                        w1 = w[o, c + 1, dr, dc]
+                        for i in range(m):
+                            g = dyf[r, o, go + i]
+                            dxf[rr, c, xo + i] += w0 * g
+                            dxf[rr, c + 1, xo + i] += w1 * g
 
 
 @njit(cache=True, nogil=True)
@@ -233,7 +289,7 @@ def _bn_pool_relu(
     index,
     part,
 ):  # pragma: no cover - compiled
-    """Batch norm of y (rows, width, c, n) per channel, max pool, ReLU: into out.
+    """Batch norm of y (rows, c, width, n) per channel, max pool, ReLU: into out.
 
     ``sums`` (c, n, destroyed) holds each channel's per-image sums of y, from
     :func:`_conv_forward`. The pooling window is what fits out's shape (2x2, 1x2 or
@@ -244,8 +300,8 @@ def _bn_pool_relu(
     mean and variance move towards its mean and unbiased variance by ``momentum``, as
     torch's batch norm does; otherwise the running ones normalise.
     """
-    rows, width, c, n = y.shape
-    ro, wo = out.shape[0], out.shape[1]
+    rows, c, width, n = y.shape
+    ro, wo = out.shape[0], out.shape[2]
     pr = rows // ro
     pc = width // wo
     count = np.float32(rows * width * n)
@@ -257,7 +313,7 @@ def _bn_pool_relu(
             for r in range(rows):
                 for col in range(width):
                     for j in range(n):
-                        d = y[r, col, k, j] - mean
+                        d = y[r, k, col, j] - mean
                         part[0, j] += d * d
             var = _lane_sum(part, 0) / count
             keep = np.float32(1.0 - momentum)
@@ -275,7 +331,7 @@ def _bn_pool_relu(
         for r in range(rows):  # the columns pooling drops: normalised for the backward pass
             for col in range(wo * pc, width):
                 for j in range(n):
-                    xhat[r, col, k, j] = (y[r, col, k, j] - mean) * rstd
+                    xhat[r, k, col, j] = (y[r, k, col, j] - mean) * rstd
         for a in range(ro):
             for b in range(wo):
                 _pool_window(y, xhat, out, index, k, a, b, pr, pc, mean, rstd, g, bt)
@@ -292,30 +348,30 @@ def _pool_window(
     zero = np.float32(0.0)
     if pr * pc == 1:
         for j in range(n):
-            h = (y[r0, c0, k, j] - mean) * rstd
-            xhat[r0, c0, k, j] = h
-            out[a, b, k, j] = max(h * g + bt, zero)
-            index[a, b, k, j] = 0
+            h = (y[r0, k, c0, j] - mean) * rstd
+            xhat[r0, k, c0, j] = h
+            out[a, k, b, j] = max(h * g + bt, zero)
+            index[a, k, b, j] = 0
     elif pr == 1:
         for j in range(n):
-            h0 = (y[r0, c0, k, j] - mean) * rstd
-            h1 = (y[r0, c0 + 1, k, j] - mean) * rstd
-            xhat[r0, c0, k, j] = h0
-            xhat[r0, c0 + 1, k, j] = h1
+            h0 = (y[r0, k, c0, j] - mean) * rstd
+            h1 = (y[r0, k, c0 + 1, j] - mean) * rstd
+            xhat[r0, k, c0, j] = h0
+            xhat[r0, k, c0 + 1, j] = h1
             z0, z1 = h0 * g + bt, h1 * g + bt
             take = z1 > z0
-            out[a, b, k, j] = max(z1 if take else z0, zero)
-            index[a, b, k, j] = 1 if take else 0
+            out[a, k, b, j] = max(z1 if take else z0, zero)
+            index[a, k, b, j] = 1 if take else 0
     else:
         for j in range(n):
-            h0 = (y[r0, c0, k, j] - mean) * rstd
-            h1 = (y[r0, c0 + 1, k, j] - mean) * rstd
-            h2 = (y[r0 + 1, c0, k, j] - mean) * rstd
-            h3 = (y[r0 + 1, c0 + 1, k, j] - mean) * rstd
-            xhat[r0, c0, k, j] = h0
-            xhat[r0, c0 + 1, k, j] = h1
-            xhat[r0 + 1, c0, k, j] = h2
-            xhat[r0 + 1, c0 + 1, k, j] = h3
+            h0 = (y[r0, k, c0, j] - mean) * rstd
+            h1 = (y[r0, k, c0 + 1, j] - mean) * rstd
+            h2 = (y[r0 + 1, k, c0, j] - mean) * rstd
+            h3 = (y[r0 + 1, k, c0 + 1, j] - mean) * rstd
+            xhat[r0, k, c0, j] = h0
+            xhat[r0, k, c0 + 1, j] = h1
+            xhat[r0 + 1, k, c0, j] = h2
+            xhat[r0 + 1, k, c0 + 1, j] = h3
             z0, z1, z2, z3 = h0 * g + bt, h1 * g + bt, h2 * g + bt, h3 * g + bt
             t1 = z1 > z0
             best = z1 if t1 else z0
@@ -326,8 +382,8 @@ def _pool_window(
             t3 = z3 > best
             best = z3 if t3 else best
             which = 3 if t3 else which
-            out[a, b, k, j] = max(best, zero)
-            index[a, b, k, j] = which
+            out[a, k, b, j] = max(best, zero)
+            index[a, k, b, j] = which
 
 
 @njit(cache=True, nogil=True)
@@ -335,8 +391,8 @@ def _bn_pool_relu_grad(
     grad, out, index, xhat, rstd, gamma, dy, dgamma, dbeta, part
 ):  # pragma: no cover - compiled
     """Backward of :func:`_bn_pool_relu`: from grad (of out) to dy (of the conv's output)."""
-    rows, width, c, n = xhat.shape
-    ro, wo = out.shape[0], out.shape[1]
+    rows, c, width, n = xhat.shape
+    ro, wo = out.shape[0], out.shape[2]
     pr = rows // ro
     pc = width // wo
     count = np.float32(rows * width * n)
@@ -345,7 +401,7 @@ def _bn_pool_relu_grad(
         for r in range(rows):  # the columns pooling drops get no gradient
             for col in range(wo * pc, width):
                 for j in range(n):
-                    dy[r, col, k, j] = zero
+                    dy[r, k, col, j] = zero
         for a in range(ro):
             for b in range(wo):
                 for u in range(pr):
@@ -353,17 +409,17 @@ def _bn_pool_relu_grad(
                         t = np.int32(u * pc + v)
                         r, col = a * pr + u, b * pc + v
                         for j in range(n):
-                            live = (out[a, b, k, j] > zero) & (index[a, b, k, j] == t)
-                            dy[r, col, k, j] = grad[a, b, k, j] if live else zero
+                            live = (out[a, k, b, j] > zero) & (index[a, k, b, j] == t)
+                            dy[r, k, col, j] = grad[a, k, b, j] if live else zero
         for j in range(n):
             part[0, j] = 0.0
             part[1, j] = 0.0
         for r in range(rows):
             for col in range(width):
                 for j in range(n):
-                    d = dy[r, col, k, j]
+                    d = dy[r, k, col, j]
                     part[0, j] += d
-                    part[1, j] += d * xhat[r, col, k, j]
+                    part[1, j] += d * xhat[r, k, col, j]
         db = _lane_sum(part, 0)
         dg = _lane_sum(part, 1)
         dbeta[k] = db
@@ -375,13 +431,13 @@ def _bn_pool_relu_grad(
         for r in range(rows):
             for col in range(width):
                 for j in range(n):
-                    dy[r, col, k, j] = (dy[r, col, k, j] - mb - xhat[r, col, k, j] * mg) * scale
+                    dy[r, k, col, j] = (dy[r, k, col, j] - mb - xhat[r, k, col, j] * mg) * scale
 
 
 @njit(cache=True, nogil=True)
 def _fc_forward(a, w, b, logits):  # pragma: no cover - compiled
-    """logits (k, n) of a (1, width, c, n) by the module's weight (k, c * width)."""
-    _, width, c, n = a.shape
+    """logits (k, n) of a (1, c, width, n) by the module's weight (k, c * width)."""
+    _, c, width, n = a.shape
     for k in range(w.shape[0]):
         bk = b[k]
         for j in range(n):
@@ -390,13 +446,13 @@ def _fc_forward(a, w, b, logits):  # pragma: no cover - compiled
             for ch in range(c):
                 wv = w[k, ch * width + col]
                 for j in range(n):
-                    logits[k, j] += wv * a[0, col, ch, j]
+                    logits[k, j] += wv * a[0, ch, col, j]
 
 
 @njit(cache=True, nogil=True)
 def _fc_grad(a, w, g, dw, db, da, part):  # pragma: no cover - compiled
-    """Gradients of the fc weight (k, c * width), bias and input a (1, width, c, n); g (k, n)."""
-    _, width, c, n = a.shape
+    """Gradients of the fc weight (k, c * width), bias and input a (1, c, width, n); g (k, n)."""
+    _, c, width, n = a.shape
     outs = w.shape[0]
     for k in range(outs):
         for j in range(n):
@@ -405,19 +461,19 @@ def _fc_grad(a, w, g, dw, db, da, part):  # pragma: no cover - compiled
     for col in range(width):
         for ch in range(c):
             for j in range(n):
-                da[0, col, ch, j] = 0.0
+                da[0, ch, col, j] = 0.0
             for k in range(outs):
                 for j in range(n):
-                    part[0, j] = a[0, col, ch, j] * g[k, j]
+                    part[0, j] = a[0, ch, col, j] * g[k, j]
                 dw[k, ch * width + col] = _lane_sum(part, 0)
                 wv = w[k, ch * width + col]
                 for j in range(n):
-                    da[0, col, ch, j] += wv * g[k, j]
+                    da[0, ch, col, j] += wv * g[k, j]
 
 
 @njit(cache=True, nogil=True)
 def _forward(x, net, maps, momentum, training):  # pragma: no cover - compiled
-    """The three conv blocks and the fc layer on x (rows, width, 1, n) into maps' logits.
+    """The three conv blocks and the fc layer on x (rows, 1, width, n) into maps' logits.
 
     ``net``: (conv weights, conv biases, gammas, betas, running means, running
     variances, fc weight, fc bias), a tuple of three per layer where it is per layer;
@@ -519,15 +575,15 @@ def _softmax_cross_entropy(logits, labels, grad, with_grad):  # pragma: no cover
 
 @njit(cache=True, nogil=True)
 def _gather(images, labels, order, start, x, y):  # pragma: no cover - compiled
-    """Images ``order[start : start + n]`` of (N, rows, width) into x (rows, width, 1, n),
+    """Images ``order[start : start + n]`` of (N, rows, width) into x (rows, 1, width, n),
     their labels into y."""
-    rows, width, _, n = x.shape
+    rows, _, width, n = x.shape
     for j in range(n):
         i = order[start + j]
         y[j] = labels[i]
         for r in range(rows):
             for col in range(width):
-                x[r, col, 0, j] = images[i, r, col]
+                x[r, 0, col, j] = images[i, r, col]
 
 
 @njit(cache=True, nogil=True)
@@ -620,24 +676,24 @@ class HandwrittenStep:
                 c = conv.out_channels
                 layers.append(
                     (
-                        np.empty((rows, width, c, n), np.float32),  # y, then its gradient
-                        np.empty((rows, width, c, n), np.float32),  # xhat
-                        np.empty((ro, wo, c, n), np.float32),  # out
-                        np.empty((ro, wo, c, n), np.int32),  # pooling argmax
+                        np.empty((rows, c, width, n), np.float32),  # y, then its gradient
+                        np.empty((rows, c, width, n), np.float32),  # xhat
+                        np.empty((ro, c, wo, n), np.float32),  # out
+                        np.empty((ro, c, wo, n), np.int32),  # pooling argmax
                         np.empty((3, c), np.float32),  # mean, variance, 1 / std
                         np.empty((c, n), np.float32),  # per-image sums for the mean
-                        np.empty((rows, width, conv.in_channels, n), np.float32),  # dx
+                        np.empty((rows, conv.in_channels, width, n), np.float32),  # dx
                     )
                 )
             outputs = self.net.fc.out_features
             maps = (
                 *(tuple(layer[i] for layer in layers) for i in range(7)),
-                np.empty((2, n), np.float32),  # work space for the lane sums
+                np.empty((6, n), np.float32),  # work space for the lane sums
                 np.empty((outputs, n), np.float32),  # logits
                 np.empty((outputs, n), np.float32),  # their gradient
                 np.empty_like(layers[-1][2]),  # gradient of the last block's output
             )
-            batch = (np.empty((spec.rows, spec.width, 1, n), np.float32), np.empty(n, np.int64))
+            batch = (np.empty((spec.rows, 1, spec.width, n), np.float32), np.empty(n, np.int64))
             self._buffers[n] = (maps, batch)
         return self._buffers[n]
 
@@ -678,7 +734,7 @@ class HandwrittenStep:
         images = centred.numpy()
         n, rows, width = images.shape
         maps, (x, _) = self._buffers_for(n)
-        np.copyto(x, images.transpose(1, 2, 0).reshape(rows, width, 1, n))
+        np.copyto(x, images.transpose(1, 2, 0).reshape(rows, 1, width, n))
         _forward(x, self._net, maps, self.momentum, training)
         if training:
             for counter in self._counters:

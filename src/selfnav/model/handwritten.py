@@ -157,24 +157,40 @@ def _wgrad_column(x, dy, part, r, rr, c, o, col, lo, hi):  # pragma: no cover - 
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _wgrad_block(x, dy, part, r, rr, c, o, col):  # pragma: no cover - compiled
-    """Output columns col..col + 3 (none at the border) of :func:`_conv_weight_grad`: four
-    terms into each of the six sums per load and store, in the order of one at a time."""
+def _add3(acc, w0, w1, w2, v0, v1, v2):  # pragma: no cover - compiled
+    """``acc + w0 * v0 + w1 * v1 + w2 * v2`` summed left to right, as :func:`_add4`."""
+    return ((acc + w0 * v0) + w1 * v1) + w2 * v2
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _wgrad_block(x, dy, part, r, rr, c, o, col, edge):  # pragma: no cover - compiled
+    """Output columns col..col + 3 of :func:`_conv_weight_grad`: four terms into each of
+    the six sums per load and store, in the order of one at a time. ``edge`` 1: col is
+    the first column (tap 0 meets the padding there), 2: col + 3 the last (tap 2 does)."""
     n = x.shape[3]
     for j in range(n):
-        xm, x0 = x[rr, c, col - 1, j], x[rr, c, col, j]
-        x1, x2 = x[rr, c, col + 1, j], x[rr, c, col + 2, j]
-        x3, x4 = x[rr, c, col + 3, j], x[rr, c, col + 4, j]
+        x0, x1 = x[rr, c, col, j], x[rr, c, col + 1, j]
+        x2, x3 = x[rr, c, col + 2, j], x[rr, c, col + 3, j]
         a0, a1 = dy[r, o, col, j], dy[r, o, col + 1, j]
         a2, a3 = dy[r, o, col + 2, j], dy[r, o, col + 3, j]
         b0, b1 = dy[r, o + 1, col, j], dy[r, o + 1, col + 1, j]
         b2, b3 = dy[r, o + 1, col + 2, j], dy[r, o + 1, col + 3, j]
-        part[0, j] = _add4(part[0, j], xm, x0, x1, x2, a0, a1, a2, a3)
+        if edge == 1:
+            part[0, j] = _add3(part[0, j], x0, x1, x2, a1, a2, a3)
+            part[3, j] = _add3(part[3, j], x0, x1, x2, b1, b2, b3)
+        else:
+            xm = x[rr, c, col - 1, j]
+            part[0, j] = _add4(part[0, j], xm, x0, x1, x2, a0, a1, a2, a3)
+            part[3, j] = _add4(part[3, j], xm, x0, x1, x2, b0, b1, b2, b3)
         part[1, j] = _add4(part[1, j], x0, x1, x2, x3, a0, a1, a2, a3)
-        part[2, j] = _add4(part[2, j], x1, x2, x3, x4, a0, a1, a2, a3)
-        part[3, j] = _add4(part[3, j], xm, x0, x1, x2, b0, b1, b2, b3)
         part[4, j] = _add4(part[4, j], x0, x1, x2, x3, b0, b1, b2, b3)
-        part[5, j] = _add4(part[5, j], x1, x2, x3, x4, b0, b1, b2, b3)
+        if edge == 2:
+            part[2, j] = _add3(part[2, j], x1, x2, x3, a0, a1, a2)
+            part[5, j] = _add3(part[5, j], x1, x2, x3, b0, b1, b2)
+        else:
+            x4 = x[rr, c, col + 4, j]
+            part[2, j] = _add4(part[2, j], x1, x2, x3, x4, a0, a1, a2, a3)
+            part[5, j] = _add4(part[5, j], x1, x2, x3, x4, b0, b1, b2, b3)
 
 
 @njit(cache=True, nogil=True)
@@ -184,13 +200,16 @@ def _conv_weight_grad(x, dy, dw, db, part):  # pragma: no cover - compiled
     ``part`` (6, n) is work space: the per-image sums of two output channels' three
     column taps, which share each load of the input and of dy; each sum runs over the
     map in row order, a column at a time (taps that meet the padding skipped), four
-    columns per load and store where no tap meets it.
+    columns per load and store (on maps at least 8 wide: the first four, blocks of
+    four, one column at a time, the last four).
     """
     rows, cin, width, n = x.shape
     kh = dw.shape[2]
     cout = dy.shape[1]
     ph = kh // 2
     last = width - 1
+    right = width - 4  # the last block's first column
+    middle = 4 + (width - 8) // 4 * 4  # blocks of four up to here, then columns one by one
     for o in range(0, cout, 2):  # outermost: the output channels' gradients stay in cache
         for dr in range(kh):
             for c in range(cin):
@@ -201,16 +220,17 @@ def _conv_weight_grad(x, dy, dw, db, part):  # pragma: no cover - compiled
                     rr = r + dr - ph
                     if rr < 0 or rr >= rows:
                         continue
-                    if last == 0:
-                        _wgrad_column(x, dy, part, r, rr, c, o, 0, 1, 2)
+                    if width < 8:
+                        for col in range(width):
+                            lo, hi = (1 if col == 0 else 0), (3 if col < last else 2)
+                            _wgrad_column(x, dy, part, r, rr, c, o, col, lo, hi)
                         continue
-                    _wgrad_column(x, dy, part, r, rr, c, o, 0, 1, 3)
-                    blocked = 1 + (last - 1) // 4 * 4  # columns 1 .. blocked - 1 in blocks
-                    for col in range(1, blocked, 4):
-                        _wgrad_block(x, dy, part, r, rr, c, o, col)
-                    for col in range(blocked, last):
+                    _wgrad_block(x, dy, part, r, rr, c, o, 0, 1)
+                    for col in range(4, middle, 4):
+                        _wgrad_block(x, dy, part, r, rr, c, o, col, 0)
+                    for col in range(middle, right):
                         _wgrad_column(x, dy, part, r, rr, c, o, col, 0, 3)
-                    _wgrad_column(x, dy, part, r, rr, c, o, last, 0, 2)
+                    _wgrad_block(x, dy, part, r, rr, c, o, right, 2)
                 for dc in range(3):
                     dw[o, c, dr, dc] = _lane_sum(part, dc)
                     dw[o + 1, c, dr, dc] = _lane_sum(part, 3 + dc)

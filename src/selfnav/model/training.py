@@ -220,17 +220,8 @@ def _member(
 
     from selfnav.model.torch_net import SelfNavCNN
 
-    if data.images.shape[1:] != (spec.rows, spec.width):
-        raise ValueError(
-            f"training images have shape {data.images.shape[1:]}, "
-            f"but the model is {spec.image_type}"
-        )
     n = len(data)
     n_val = int(round(n * config.validation_fraction))
-    if n - n_val < config.batch_size:
-        raise ValueError(
-            f"{n - n_val} training images is less than one mini-batch of {config.batch_size}"
-        )
     torch.manual_seed(config.seed)
     order = np.random.default_rng(config.seed).permutation(n)
     val_idx, train_idx = order[:n_val], order[n_val:]
@@ -256,8 +247,11 @@ def _member(
     )
 
 
-def _check_group(datas: list, configs: list[TrainConfig], inits: list | None) -> None:
-    """A group trains in lockstep: one configuration but the seed, one set size."""
+def _check_group(
+    datas: list, spec: ModelSpec, configs: list[TrainConfig], inits: list | None
+) -> None:
+    """A group is one sweep: one configuration but the seed, one set size, the model's
+    image shape, at least a mini-batch to train on."""
     if not datas or len(datas) != len(configs) or (inits is not None and len(inits) != len(datas)):
         raise ValueError(
             f"a group needs one config (and init) per set, got {len(datas)} sets, "
@@ -268,6 +262,17 @@ def _check_group(datas: list, configs: list[TrainConfig], inits: list | None) ->
     sizes = sorted({len(d) for d in datas})
     if len(sizes) > 1:
         raise ValueError(f"networks trained as a group need sets of one size, got sizes {sizes}")
+    for data in datas:  # before any network trains
+        if data.images.shape[1:] != (spec.rows, spec.width):
+            raise ValueError(
+                f"training images have shape {data.images.shape[1:]}, "
+                f"but the model is {spec.image_type}"
+            )
+    n_train = len(datas[0]) - int(round(len(datas[0]) * configs[0].validation_fraction))
+    if n_train < configs[0].batch_size:
+        raise ValueError(
+            f"{n_train} training images is less than one mini-batch of {configs[0].batch_size}"
+        )
 
 
 @contextlib.contextmanager
@@ -315,35 +320,31 @@ def train_group(
     inits: list[dict[str, np.ndarray] | None] | None = None,
     engine: str = DEFAULT_ENGINE,
 ) -> list[TrainResult]:
-    """Train one network per set side by side in one process (a sweep), one result each.
+    """Train one network per set in one process (a sweep), one result each.
 
     Network ``i`` gets ``datas[i]``, ``configs[i]`` (which may differ only in the
     seed) and ``inits[i]``, and the split, initial weights, shuffles and kernels
-    it would get alone: each epoch the networks take turns, each through all its
-    mini-batches with its own optimizer (its maps stay in cache: for the compiled
-    engine this is faster than stepping them in lockstep), then all are validated; no
-    operation mixes two networks, so each ends with the weights :func:`train` gives it
-    (with the same ``engine``), bit for bit.
+    it would get alone, so each ends with the weights :func:`train` gives it (with the
+    same ``engine``), bit for bit. The networks train one after another, each through
+    all its epochs, its split and step made when its turn comes: nothing of one
+    network is in cache or memory while another trains, so a group costs what its
+    networks cost alone (taking turns per epoch, or stepping in lockstep, made the
+    compiled engine's maps leave the cache between steps and held every network's
+    centred images at once).
     """
-    import torch
     from tqdm.auto import tqdm
 
     if engine not in ENGINES:
         raise ValueError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
-    _check_group(datas, configs, inits)
+    _check_group(datas, spec, configs, inits)
     config = configs[0]
     size = len(datas)
     objective = _Objective(spec, config)
+    n_val = int(round(len(datas[0]) * config.validation_fraction))  # as _member splits
+    n_train = len(datas[0]) - n_val
+    per_epoch = n_train // config.batch_size
+    results = []
     with _torch_settings(config.threads, deterministic=engine == "autograd"):
-        members = [
-            _member(d, spec, c, objective, init)
-            for d, c, init in zip(datas, configs, inits or [None] * size, strict=True)
-        ]
-        steps = [_step(m, engine, objective) for m in members]
-        opts = [_optimizer(s, config) for s in steps]
-        n_train, n_val = len(members[0].y_train), len(members[0].y_val)
-        per_epoch = n_train // config.batch_size
-        curves: list[list[dict[str, float | int | None]]] = [[] for _ in members]
         started = time.perf_counter()
         bar = tqdm(
             total=per_epoch * config.epochs * size,
@@ -352,43 +353,61 @@ def train_group(
             disable=not progress,
             mininterval=0.5,
         )
-        for epoch in range(1, config.epochs + 1):
-            for m in members:
-                m.net.train()
-            orders = [
-                s.order(torch.randperm(n_train, generator=m.generator))
-                for m, s in zip(members, steps, strict=True)
-            ]
-            # Per-iteration figures stay as the steps give them until the epoch ends.
-            seen: list[list[tuple[Any, Any]]] = [[] for _ in members]
-            # Each network through the whole epoch in turn: its maps stay in cache.
-            for step, order, batches, opt in zip(steps, orders, seen, opts, strict=True):
-                for b in range(per_epoch):
-                    if engine == "autograd":
-                        opt.zero_grad(set_to_none=True)
-                    batches.append(
-                        step.train_batch(order, b * config.batch_size, config.batch_size)
-                    )
-                    opt.step()
-                    bar.update(1)
-            figures = [s.figures(f) for s, f in zip(steps, seen, strict=True)]
-            _record_epoch(curves, epoch, figures, config, configs)
-            if n_val:
-                for curve, m, step in zip(curves, members, steps, strict=True):
-                    m.net.eval()
-                    with torch.no_grad():
-                        val_loss, val_right = step.evaluate()
-                    m.net.train()
-                    curve[-1]["val_loss"] = val_loss / n_val
-                    curve[-1]["val_accuracy"] = val_right / n_val
-                bar.set_postfix(epoch=epoch, val_acc=f"{curves[0][-1]['val_accuracy']:.3f}")
+        for g, (d, c, init) in enumerate(zip(datas, configs, inits or [None] * size, strict=True)):
+            member = _member(d, spec, c, objective, init)
+            step = _step(member, engine, objective)
+            which = "" if size == 1 else f" of network {g} (seed {c.seed})"
+            opt = _optimizer(step, config)
+            curves = _train_member(member, step, opt, engine == "autograd", config, which, bar)
+            results.append((member.net.eval().tensors(), curves))
+            del member, step, opt
         bar.close()
         elapsed = time.perf_counter() - started
-        tensors = [m.net.eval().tensors() for m in members]
     return [
-        TrainResult(t, c, _summary(cfg, c, n_train, n_val, per_epoch, elapsed, size))
-        for t, c, cfg in zip(tensors, curves, configs, strict=True)
+        TrainResult(t, curves, _summary(cfg, curves, n_train, n_val, per_epoch, elapsed, size))
+        for (t, curves), cfg in zip(results, configs, strict=True)
     ]
+
+
+def _train_member(
+    member: _Member,
+    step: _AutogradStep,
+    opt,
+    zero_grads: bool,
+    config: TrainConfig,
+    which: str,
+    bar,
+) -> list[dict[str, float | int | None]]:
+    """One network through all its epochs, validated after each; its curves.
+
+    ``zero_grads``: clear the gradients before each step (autograd accumulates them; a
+    hand-written step overwrites them in the buffers its parameters' ``.grad`` view)."""
+    import torch
+
+    n_train, n_val = len(member.y_train), len(member.y_val)
+    per_epoch = n_train // config.batch_size
+    curves: list[dict[str, float | int | None]] = []
+    for epoch in range(1, config.epochs + 1):
+        member.net.train()
+        order = step.order(torch.randperm(n_train, generator=member.generator))
+        # Per-iteration figures stay as the step gives them until the epoch ends.
+        seen: list[tuple[Any, Any]] = []
+        for b in range(per_epoch):
+            if zero_grads:
+                opt.zero_grad(set_to_none=True)
+            seen.append(step.train_batch(order, b * config.batch_size, config.batch_size))
+            opt.step()
+            bar.update(1)
+        _record_epoch(curves, epoch, step.figures(seen), config, which)
+        if n_val:
+            member.net.eval()
+            with torch.no_grad():
+                val_loss, val_right = step.evaluate()
+            member.net.train()
+            curves[-1]["val_loss"] = val_loss / n_val
+            curves[-1]["val_accuracy"] = val_right / n_val
+            bar.set_postfix(epoch=epoch, val_acc=f"{curves[-1]['val_accuracy']:.3f}")
+    return curves
 
 
 class _AutogradStep:
@@ -495,35 +514,35 @@ def _step(member: _Member, engine: str, objective: _Objective) -> _AutogradStep:
 
 
 def _record_epoch(
-    curves: list[list[dict[str, float | int | None]]],
+    curves: list[dict[str, float | int | None]],
     epoch: int,
-    figures: list[tuple[list[float], list[int]]],
+    figures: tuple[list[float], list[int]],
     config: TrainConfig,
-    configs: list[TrainConfig],
+    which: str,
 ) -> None:
-    """Append one epoch's per-iteration rows to each network's curves; refuse a diverged loss.
+    """Append one epoch's per-iteration rows to a network's curves; refuse a diverged loss.
 
-    ``figures``: per network, the epoch's per-iteration losses and images right."""
-    start = len(curves[0])
-    for g, (losses, rights) in enumerate(figures):
-        for i, (loss, right) in enumerate(zip(losses, rights, strict=True)):
-            iteration = start + i + 1
-            if not math.isfinite(loss):
-                which = "" if len(curves) == 1 else f" of network {g} (seed {configs[g].seed})"
-                raise ValueError(
-                    f"training diverged: the loss{which} is {loss} at iteration "
-                    f"{iteration}; lower the learning rate ({config.learning_rate:g})"
-                )
-            curves[g].append(
-                {
-                    "iteration": iteration,
-                    "epoch": epoch,
-                    "train_loss": loss,
-                    "train_accuracy": right / config.batch_size,
-                    "val_loss": None,
-                    "val_accuracy": None,
-                }
+    ``figures``: the epoch's per-iteration losses and images right; ``which`` names the
+    network in a group's error."""
+    start = len(curves)
+    losses, rights = figures
+    for i, (loss, right) in enumerate(zip(losses, rights, strict=True)):
+        iteration = start + i + 1
+        if not math.isfinite(loss):
+            raise ValueError(
+                f"training diverged: the loss{which} is {loss} at iteration "
+                f"{iteration}; lower the learning rate ({config.learning_rate:g})"
             )
+        curves.append(
+            {
+                "iteration": iteration,
+                "epoch": epoch,
+                "train_loss": loss,
+                "train_accuracy": right / config.batch_size,
+                "val_loss": None,
+                "val_accuracy": None,
+            }
+        )
 
 
 def _optimizer(step: _AutogradStep, config: TrainConfig):

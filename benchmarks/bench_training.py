@@ -6,9 +6,10 @@ one torch thread) on sets of real scans, first one by one with
 main's path, in the same process), then one by one by the ``handwritten`` engine,
 then together with :func:`selfnav.model.training.train_group` (handwritten) in
 groups of each ``--group`` size, alternating per repeat so that load changes hit
-all. Prints the median CPU and wall seconds per network and epoch, the amortised
-cost of a 20-epoch paper network, whether the batched weights equal the alone
-ones bit for bit (they must: see :func:`selfnav.model.training.train_group`), and
+all. Prints the median CPU and wall seconds per network and epoch, the CPU
+seconds of a 20-epoch paper network alone and amortised in each group size
+against issue 13's 15 s, whether the batched weights equal the alone ones bit
+for bit (they must: see :func:`selfnav.model.training.train_group`), and
 how far the two engines' validation accuracies lie apart.
 
 Run::
@@ -39,6 +40,14 @@ def timed(fn) -> tuple[float, float, object]:
     wall, cpu = time.perf_counter(), time.process_time()
     out = fn()
     return time.process_time() - cpu, time.perf_counter() - wall, out
+
+
+#: Issue 13's must-hold: a paper network in this many CPU seconds of one core.
+TARGET_S = 15.0
+
+
+def _verdict(seconds: float) -> str:
+    return f"  (target <= {TARGET_S:g} s: {'met' if seconds <= TARGET_S else 'not met'})"
 
 
 def main() -> None:
@@ -97,6 +106,15 @@ def main() -> None:
             f"paper network {PAPER_EPOCHS * cpu:6.1f} s CPU ({PAPER_EPOCHS * wall:6.1f} s wall)"
             f"  x{base / units / cpu:4.2f}"
         )
+    alone_s = PAPER_EPOCHS * statistics.median(c for c, _ in times["alone"]) / units
+    batched = {
+        g: PAPER_EPOCHS * statistics.median(c for c, _ in times[f"group of {g}"]) / units
+        for g in args.group
+    }
+    print(f"a paper network ({PAPER_EPOCHS} epochs), CPU s of one core, by the {ENGINE} engine:")
+    print(f"  alone                       {alone_s:6.1f} s{_verdict(alone_s)}")
+    for g, cpu in batched.items():
+        print(f"  amortised in groups of {g:<4} {cpu:6.1f} s{_verdict(cpu)}")
     print(f"batched weights bit-identical to alone: {identical}")
     gaps = [
         abs(a.summary["final_val_accuracy"] - b.summary["final_val_accuracy"])

@@ -573,6 +573,7 @@ def _softmax_cross_entropy(logits, labels, grad, with_grad):  # pragma: no cover
     k, n = logits.shape
     total = 0.0
     right = 0
+    e = np.empty(k)  # each class's exponential, computed once for the sum and the gradient
     for j in range(n):
         best = 0
         for c in range(1, k):
@@ -581,15 +582,15 @@ def _softmax_cross_entropy(logits, labels, grad, with_grad):  # pragma: no cover
         top = np.float64(logits[best, j])
         s = 0.0
         for c in range(k):
-            s += _exp(np.float64(logits[c, j]) - top)
+            e[c] = _exp(np.float64(logits[c, j]) - top)
+            s += e[c]
         label = labels[j]
         total += top + _log(s) - np.float64(logits[label, j])
         if best == label:
             right += 1
         if with_grad:
             for c in range(k):
-                p = _exp(np.float64(logits[c, j]) - top) / s
-                grad[c, j] = np.float32((p - (1.0 if c == label else 0.0)) / n)
+                grad[c, j] = np.float32((e[c] / s - (1.0 if c == label else 0.0)) / n)
     return total, right
 
 

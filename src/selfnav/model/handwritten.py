@@ -478,17 +478,17 @@ def _fc_grad(a, w, g, dw, db, da, part):  # pragma: no cover - compiled
         for j in range(n):
             part[0, j] = g[k, j]
         db[k] = _lane_sum(part, 0)
-    for col in range(width):
-        for ch in range(c):
+    for ch in range(c):
+        for col in range(width):
             for j in range(n):
                 da[0, ch, col, j] = 0.0
             for k in range(outs):
-                for j in range(n):
-                    part[0, j] = a[0, ch, col, j] * g[k, j]
-                dw[k, ch * width + col] = _lane_sum(part, 0)
                 wv = w[k, ch * width + col]
-                for j in range(n):
-                    da[0, ch, col, j] += wv * g[k, j]
+                for j in range(n):  # one pass for the weight's terms and the input's
+                    gk = g[k, j]
+                    part[0, j] = a[0, ch, col, j] * gk
+                    da[0, ch, col, j] += wv * gk
+                dw[k, ch * width + col] = _lane_sum(part, 0)
 
 
 @njit(cache=True, nogil=True)

@@ -180,13 +180,24 @@ class CNNController:
         from selfnav.model.torch_net import SelfNavCNN
 
         assert self.model is not None
-        net = SelfNavCNN.from_tensors(self.model.spec, self.model.tensors)
+        spec = self.model.spec
+        nets = [
+            SelfNavCNN.from_tensors(spec.network(), t)
+            for t in spec.split_members(self.model.tensors)
+        ]
 
         def run(images: NDArray) -> NDArray:
             with torch.no_grad():
                 x = torch.from_numpy(np.asarray(images, dtype=np.uint8))
                 single = x.ndim == 2
-                out = net.outputs(x[None] if single else x).numpy()
+                x = x[None] if single else x
+                z = nets[0](x)
+                if len(nets) > 1:  # an ensemble: the mean of its members' logits
+                    total = z.double()
+                    for net in nets[1:]:
+                        total = total + net(x)
+                    z = (total / len(nets)).float()
+                out = nets[0].head(z).numpy()
             return out[0] if single else out
 
         return run

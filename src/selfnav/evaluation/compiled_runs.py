@@ -11,6 +11,10 @@ simulator's random reset drawn from the simulator's own generator (numba's
 ``Generator`` shares numpy's state and draws what numpy draws). Same kernels, same
 draws in the same order: each run's trajectory is, bit for bit, what
 :func:`selfnav.evaluation.rollout.drive` gives it.
+
+numba's on-disk cache of :func:`drive_run` is checked against this file alone, not the
+kernels it compiles in: a change to them (an ensemble's mean of logits in
+``decide_scan``) must come with an edit here, or a checkout's old cache keeps the old code.
 """
 
 from __future__ import annotations

@@ -6,7 +6,8 @@ rule in numpy costs as much again. These kernels run the same arithmetic as
 :class:`selfnav.model.numpy_net.NumpyCNN` - the same folded weights, in the same order
 of layers - as plain loops over preallocated buffers, with float64 sums (rounding-level
 differences from numpy's float32 products; the logits are rounded to float32 as
-numpy's are). :class:`FusedForward` is one image's logits; :class:`FusedDecider` is a
+numpy's are). :class:`FusedForward` is one image's logits (an ensemble's: the mean of its
+members', :meth:`FusedForward.mean_of`); :class:`FusedDecider` is a
 whole decision (the pixel rules of :func:`selfnav.data.images.scan_pixels`, the
 network, its head and the decision rule) for one scan or for a batch of scans from
 different runs, with the same arithmetic per scan, so a batch decides exactly as one
@@ -15,6 +16,7 @@ call per scan does. Batches of images still go through numpy, where matrix produ
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -38,12 +40,13 @@ def _views(w, s, ints):  # pragma: no cover - compiled
     """Views of the packed weights and buffers, made once a call (a view made inside a
     loop costs reference counting at every iteration).
 
-    ``ints`` = [rows, width, taps, c1, c2, c3, w1, w2, outputs, take1...] with ``take1``
-    tap-major (taps, rows*width); ``w`` holds k1 (taps, c1), b1 (c1, rows*width), k2
-    (3*c1, c2), b2, k3 (3*c2, c3), b3, fc (w2*c3, outputs) and its bias, row-major;
-    ``s`` the pixels (``flat``: slot 0 the padding, then the image row-major), the
-    first layer's patches (taps, rows*width), the channels-first maps a1, m1, a2, m2,
-    a3, the logits and 12 values of work space.
+    ``ints`` = [rows, width, taps, c1, c2, c3, w1, w2, outputs, take1..., members] with
+    ``take1`` tap-major (taps, rows*width); ``w`` holds k1 (taps, c1), b1 (c1, rows*width),
+    k2 (3*c1, c2), b2, k3 (3*c2, c3), b3, fc (w2*c3, outputs) and its bias, row-major (an
+    ensemble: one such block per member, one after the other); ``s`` the pixels
+    (``flat``: slot 0 the padding, then the image row-major), the first layer's patches
+    (taps, rows*width), the channels-first maps a1, m1, a2, m2, a3, the logits, 12 values
+    of work space and an ensemble's sum of logits.
     """
     rows, width, taps, c1, c2, c3, w1, w2, outs = (
         ints[0], ints[1], ints[2], ints[3], ints[4], ints[5], ints[6], ints[7], ints[8]
@@ -83,6 +86,7 @@ def _views(w, s, ints):  # pragma: no cover - compiled
         s[f5 : f5 + outs],
         s[f5 + outs : f5 + outs + 12],
         s[f0:fp].reshape((taps, n1)),
+        s[f5 + outs + 12 : f5 + 2 * outs + 12],
     )
     return weights, maps, ints[9 : 9 + n1 * taps].reshape((taps, n1))
 
@@ -92,12 +96,32 @@ def scratch_size(rows: int, width: int, taps: int, c1: int, c2: int, c3: int, ou
     w1 = width // 2
     w2 = w1 // 2
     n1 = rows * width
-    return 1 + n1 * (1 + taps + c1) + w1 * (c1 + c2) + w2 * (c2 + c3) + outputs + 12
+    return 1 + n1 * (1 + taps + c1) + w1 * (c1 + c2) + w2 * (c2 + c3) + 2 * outputs + 12
 
 
 @njit(cache=True, nogil=True)
 def _logits(w, s, ints):  # pragma: no cover - compiled
-    """The network's logits (into its slot of ``s``) for the pixels in ``s``'s ``flat``.
+    """The model's logits (into their slot of ``s``) for the pixels in ``s``'s ``flat``:
+    its network's, or an ensemble's mean of its members' (float32 logits summed in
+    member order in float64, divided, rounded to float32: numpy's arithmetic)."""
+    members = ints[ints.shape[0] - 1]
+    if members == 1:
+        _network_logits(w, s, ints)
+        return
+    maps = _views(w, s, ints)[1]
+    out, total = maps[6], maps[9]
+    size = w.shape[0] // members
+    for m in range(members):
+        _network_logits(w[m * size : (m + 1) * size], s, ints)
+        for k in range(out.shape[0]):
+            total[k] = out[k] if m == 0 else total[k] + out[k]
+    for k in range(out.shape[0]):
+        out[k] = np.float32(total[k] / members)
+
+
+@njit(cache=True, nogil=True)
+def _network_logits(w, s, ints):  # pragma: no cover - compiled
+    """One network's logits (into their slot of ``s``) for the pixels in ``s``'s ``flat``.
 
     Each sum runs in the order of :class:`NumpyCNN`'s products (the bias, then the
     kernel's rows in order), whatever the loop order. Loops are laid out for few memory
@@ -343,10 +367,23 @@ class FusedForward:
         ).astype(np.float64)
         dims = [rows, width, taps, c1, c2, c3, w1, w2, fcb.shape[0]]
         patches = np.asarray(take1).reshape(n1, taps).T.reshape(-1)
-        self.ints = np.concatenate([dims, patches]).astype(np.int64)
+        self.ints = np.concatenate([dims, patches, [1]]).astype(np.int64)
         self.outputs = int(fcb.shape[0])
         self._size = scratch_size(rows, width, taps, c1, c2, c3, self.outputs)
         self._scratch = self.buffer()
+
+    @classmethod
+    def mean_of(cls, forwards: list[FusedForward]) -> FusedForward:
+        """One forward pass whose logits are the mean of these networks' (one shape)."""
+        first = forwards[0]
+        if any(not np.array_equal(f.ints, first.ints) for f in forwards):
+            raise ValueError("an ensemble's networks must all have one shape")
+        out = copy.copy(first)
+        out.weights = np.concatenate([f.weights for f in forwards])
+        out.ints = first.ints.copy()
+        out.ints[-1] = len(forwards)
+        out._scratch = out.buffer()
+        return out
 
     def __call__(self, image: NDArray[np.uint8]) -> NDArray[np.float32]:
         """Logits of one image (a fresh array: callers may keep it)."""

@@ -5,7 +5,8 @@ Batch norm is folded into the convolutions, and the input mean (MATLAB's
 forward pass is then three small matrix products on channels-last feature maps,
 a few maxima and one more product; a single image goes through the same arithmetic in
 one compiled call (:mod:`selfnav.model.fused`). It gives the same outputs as the PyTorch
-network in evaluation mode, to float32 rounding.
+network in evaluation mode, to float32 rounding. An ensemble (:class:`NumpyEnsemble`)
+averages its members' logits.
 """
 
 from __future__ import annotations
@@ -136,3 +137,25 @@ class NumpyCNN:
         z = self.logits(images)
         safe = 1.0 / (1.0 + np.exp(-z[..., :3]))
         return np.concatenate((safe, z[..., 3:]), axis=-1).astype(np.float32)
+
+
+class NumpyEnsemble(NumpyCNN):
+    """An ensemble's inference (``spec.members`` > 1): the mean of its members' logits,
+    summed in member order in float64 and rounded to float32, as the compiled pass does."""
+
+    def __init__(self, spec: ModelSpec, tensors: dict[str, NDArray]) -> None:
+        self.spec = spec
+        self._one = (spec.rows, spec.width)
+        self.members = [NumpyCNN(spec.network(), t) for t in spec.split_members(tensors)]
+        self.fused = FusedForward.mean_of([m.fused for m in self.members])
+
+    def logits(self, images: ArrayLike) -> NDArray[np.float32]:
+        total = self.members[0].logits(images).astype(np.float64)
+        for member in self.members[1:]:
+            total = total + member.logits(images)
+        return (total / len(self.members)).astype(np.float32)
+
+
+def numpy_network(spec: ModelSpec, tensors: dict[str, NDArray]) -> NumpyCNN:
+    """The torch-free forward pass of a model: one network or an ensemble."""
+    return NumpyEnsemble(spec, tensors) if spec.members > 1 else NumpyCNN(spec, tensors)

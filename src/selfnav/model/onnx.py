@@ -3,7 +3,8 @@
 The graph is built straight from the stored tensors with ``onnx.helper`` (no
 PyTorch): uint8 image in, the training mean subtracted, the three conv - batch
 norm - ReLU (- max pool) blocks, the fully connected layer, softmax out (a
-multi-label model: sigmoid safety and raw progress out, ``outputs`` (n, 6)). The
+multi-label model: sigmoid safety and raw progress out, ``outputs`` (n, 6)); an
+ensemble's members each get their blocks, and the head takes the mean of their logits. The
 model's :class:`~selfnav.model.spec.ModelSpec` and decision rule ride along in
 the file's metadata, so an ``.onnx`` file alone is enough to drive a robot.
 """
@@ -24,6 +25,7 @@ from selfnav.model.spec import (
     DecisionRule,
     ModelError,
     ModelSpec,
+    member_prefix,
 )
 from selfnav.model.store import Model
 
@@ -42,57 +44,20 @@ def export_onnx(model: Model, out: str | Path) -> Path:
         raise ImportError("exporting to ONNX needs onnx: pip install 'selfnav[onnx]'") from None
 
     spec, t = model.spec, model.tensors
-    k1, _, _ = spec.kernel_rows()
     inits = [
         numpy_helper.from_array(np.asarray(v, dtype=np.float32), name)
         for name, v in t.items()
         if name in spec.tensor_shapes()
     ]
-    nodes = [
-        helper.make_node("Cast", ["image"], ["pixels"], to=TensorProto.FLOAT),
-        helper.make_node("Sub", ["pixels", "input_mean"], ["centred"]),
-        helper.make_node("Unsqueeze", ["centred", "axis1"], ["x0"]),
-    ]
     inits.append(numpy_helper.from_array(np.array([1], dtype=np.int64), "axis1"))
-    pools = {"1": (2, 2) if spec.rows > 1 else (1, 2), "2": (1, 2), "3": None}
-    x = "x0"
-    for name, kh in (("1", k1), ("2", 1), ("3", 1)):
-        pad = kh // 2
-        nodes += [
-            helper.make_node(
-                "Conv",
-                [x, f"conv{name}.weight", f"conv{name}.bias"],
-                [f"c{name}"],
-                kernel_shape=[kh, 3],
-                pads=[pad, 1, pad, 1],
-            ),
-            helper.make_node(
-                "BatchNormalization",
-                [
-                    f"c{name}",
-                    f"bn{name}.weight",
-                    f"bn{name}.bias",
-                    f"bn{name}.running_mean",
-                    f"bn{name}.running_var",
-                ],
-                [f"n{name}"],
-                epsilon=BN_EPS,
-            ),
-            helper.make_node("Relu", [f"n{name}"], [f"r{name}"]),
-        ]
-        x = f"r{name}"
-        pool = pools[name]
-        if pool is not None:
-            nodes.append(
-                helper.make_node(
-                    "MaxPool", [x], [f"p{name}"], kernel_shape=list(pool), strides=list(pool)
-                )
-            )
-            x = f"p{name}"
-    nodes += [
-        helper.make_node("Flatten", [x], ["flat"], axis=1),
-        helper.make_node("Gemm", ["flat", "fc.weight", "fc.bias"], ["logits"], transB=1),
-    ]
+    nodes = [helper.make_node("Cast", ["image"], ["pixels"], to=TensorProto.FLOAT)]
+    if spec.members == 1:
+        nodes += _network(spec, "", "logits")
+    else:  # an ensemble: each member's network, then the mean of their logits
+        names = [f"{member_prefix(i)}logits" for i in range(spec.members)]
+        for i, name in enumerate(names):
+            nodes += _network(spec.network(), member_prefix(i), name)
+        nodes.append(helper.make_node("Mean", names, ["logits"]))
     output = "probabilities" if spec.heads == "softmax" else "outputs"
     if spec.heads == "softmax":
         nodes.append(helper.make_node("Softmax", ["logits"], [output], axis=1))
@@ -128,6 +93,64 @@ def export_onnx(model: Model, out: str | Path) -> Path:
     out.parent.mkdir(parents=True, exist_ok=True)
     atomic.write_bytes(out, proto.SerializeToString())
     return out
+
+
+def _network(spec: ModelSpec, prefix: str, logits: str) -> list:
+    """Nodes of one network from ``pixels`` to ``logits``; its tensors' and its nodes'
+    names start with ``prefix`` (an ensemble member's)."""
+    from onnx import helper
+
+    k1, _, _ = spec.kernel_rows()
+    nodes = [
+        helper.make_node("Sub", ["pixels", f"{prefix}input_mean"], [f"{prefix}centred"]),
+        helper.make_node("Unsqueeze", [f"{prefix}centred", "axis1"], [f"{prefix}x0"]),
+    ]
+    pools = {"1": (2, 2) if spec.rows > 1 else (1, 2), "2": (1, 2), "3": None}
+    x = f"{prefix}x0"
+    for name, kh in (("1", k1), ("2", 1), ("3", 1)):
+        pad = kh // 2
+        nodes += [
+            helper.make_node(
+                "Conv",
+                [x, f"{prefix}conv{name}.weight", f"{prefix}conv{name}.bias"],
+                [f"{prefix}c{name}"],
+                kernel_shape=[kh, 3],
+                pads=[pad, 1, pad, 1],
+            ),
+            helper.make_node(
+                "BatchNormalization",
+                [
+                    f"{prefix}c{name}",
+                    f"{prefix}bn{name}.weight",
+                    f"{prefix}bn{name}.bias",
+                    f"{prefix}bn{name}.running_mean",
+                    f"{prefix}bn{name}.running_var",
+                ],
+                [f"{prefix}n{name}"],
+                epsilon=BN_EPS,
+            ),
+            helper.make_node("Relu", [f"{prefix}n{name}"], [f"{prefix}r{name}"]),
+        ]
+        x = f"{prefix}r{name}"
+        pool = pools[name]
+        if pool is not None:
+            nodes.append(
+                helper.make_node(
+                    "MaxPool",
+                    [x],
+                    [f"{prefix}p{name}"],
+                    kernel_shape=list(pool),
+                    strides=list(pool),
+                )
+            )
+            x = f"{prefix}p{name}"
+    return [
+        *nodes,
+        helper.make_node("Flatten", [x], [f"{prefix}flat"], axis=1),
+        helper.make_node(
+            "Gemm", [f"{prefix}flat", f"{prefix}fc.weight", f"{prefix}fc.bias"], [logits], transB=1
+        ),
+    ]
 
 
 class OnnxNet:

@@ -22,13 +22,17 @@ middle kernel row with data (the other rows meet zero padding and get zero
 gradient), so on one-row maps it is stored as the 1x3 kernel it is: the same
 function with no dead weights. Pooling floors odd widths, as MATLAB does
 (67 -> 33 -> 16), so the fully connected layer sees 32 x 1 x 16 = 512 values.
+
+An **ensemble** (``members`` = K > 1) is K networks of this shape, trained on the same
+states with different seeds, whose logits are averaged before the head: one model, one
+image, one decision. Its tensors carry the member's index (``member0.conv1.weight``).
 """
 
 from __future__ import annotations
 
 import math
 import re
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import Any, Literal
 
 import numpy as np
@@ -45,6 +49,8 @@ CHANNELS = (8, 16, 32)
 BN_EPS = 1e-5
 #: Output layers: the paper's softmax over the three moves, or per-move safety and progress.
 HEADS = ("softmax", "multilabel")
+#: Most networks one model averages.
+MAX_MEMBERS = 16
 
 
 class ModelError(ValueError):
@@ -78,6 +84,7 @@ class ModelSpec:
         fov_deg: lidar field of view the compass row was drawn for.
         heads: ``softmax`` (3 outputs, the paper's) or ``multilabel`` (3 safety
             logits and 3 progress values).
+        members: networks whose logits the model averages (1: a single network).
     """
 
     rows: int = 2
@@ -87,8 +94,18 @@ class ModelSpec:
     max_range_m: float = 5.6
     fov_deg: float = 240.0
     heads: Literal["softmax", "multilabel"] = "softmax"
+    members: int = 1
 
     def __post_init__(self) -> None:
+        if (
+            isinstance(self.members, bool)
+            or not isinstance(self.members, int)
+            or not 1 <= self.members <= MAX_MEMBERS
+        ):
+            raise ModelError(
+                f"ModelSpec.members must be a whole number in 1..{MAX_MEMBERS}, "
+                f"got {self.members!r}"
+            )
         if self.heads not in HEADS:
             raise ModelError(f"ModelSpec.heads must be one of {HEADS}, got {self.heads!r}")
         if self.rows not in (1, 2):
@@ -129,7 +146,42 @@ class ModelSpec:
         return w1, w1 // 2
 
     def tensor_shapes(self) -> dict[str, tuple[int, ...]]:
-        """Every stored tensor, framework-neutral (PyTorch's layouts and names)."""
+        """Every stored tensor, framework-neutral (PyTorch's layouts and names; an
+        ensemble's prefixed by each member's index)."""
+        one = self.network().member_shapes()
+        if self.members == 1:
+            return one
+        return {
+            f"{member_prefix(i)}{name}": shape
+            for i in range(self.members)
+            for name, shape in one.items()
+        }
+
+    def network(self) -> ModelSpec:
+        """The spec of one member network (itself for a single network)."""
+        return self if self.members == 1 else replace(self, members=1)
+
+    def split_members(self, tensors: dict[str, NDArray]) -> list[dict[str, NDArray]]:
+        """Each member's tensors under the single network's names."""
+        if self.members == 1:
+            return [tensors]
+        names = self.network().member_shapes()
+        return [{n: tensors[f"{member_prefix(i)}{n}"] for n in names} for i in range(self.members)]
+
+    def join_members(self, parts: list[dict[str, NDArray]]) -> dict[str, NDArray]:
+        """The tensors of a model of ``len(parts)`` members (see :meth:`split_members`)."""
+        if len(parts) != self.members:
+            raise ModelError(
+                f"an ensemble of {self.members} needs as many networks, got {len(parts)}"
+            )
+        if self.members == 1:
+            return dict(parts[0])
+        return {
+            f"{member_prefix(i)}{n}": v for i, part in enumerate(parts) for n, v in part.items()
+        }
+
+    def member_shapes(self) -> dict[str, tuple[int, ...]]:
+        """One network's tensors and shapes."""
         k1, k2, k3 = self.kernel_rows()
         c1, c2, c3 = CHANNELS
         shapes: dict[str, tuple[int, ...]] = {"input_mean": (self.rows, self.width)}
@@ -143,7 +195,7 @@ class ModelSpec:
         return shapes
 
     def to_dict(self) -> dict:
-        return {
+        out: dict[str, Any] = {
             "type": self.image_type,
             "rows": self.rows,
             "width": self.width,
@@ -153,6 +205,9 @@ class ModelSpec:
             "fov_deg": self.fov_deg,
             "heads": self.heads,
         }
+        if self.members != 1:  # only when set: a single network's model.json is as before
+            out["members"] = self.members
+        return out
 
     @classmethod
     def from_dict(cls, raw: object) -> ModelSpec:
@@ -194,6 +249,9 @@ class ModelSpec:
         fov = positive("fov_deg", 240.0)
         if fov > 360:
             raise ModelError(f"model.json: 'image.fov_deg' must be <= 360, got {fov!r}")
+        members = whole("members", 1)
+        if members > MAX_MEMBERS:
+            raise ModelError(f"model.json: 'image.members' must be <= {MAX_MEMBERS}, got {members}")
         return cls(
             rows=whole("rows"),
             width=whole("width"),
@@ -202,7 +260,13 @@ class ModelSpec:
             max_range_m=positive("max_range_m", 5.6),
             fov_deg=fov,
             heads=heads,
+            members=members,
         )
+
+
+def member_prefix(index: int) -> str:
+    """The name prefix of an ensemble member's tensors."""
+    return f"member{index}."
 
 
 #: How pixels are made and fed, written into every model.json so a robot can check.

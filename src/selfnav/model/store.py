@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from selfnav import atomic
-from selfnav.model.numpy_net import NumpyCNN
+from selfnav.model.numpy_net import NumpyCNN, numpy_network
 from selfnav.model.spec import (
     CLASSES,
     MODEL_FORMAT,
@@ -53,8 +53,8 @@ class Model:
     path: Path | None = None
 
     def numpy_net(self) -> NumpyCNN:
-        """The torch-free forward pass for these weights."""
-        return NumpyCNN(self.spec, self.tensors)
+        """The torch-free forward pass for these weights (an ensemble's: the mean)."""
+        return numpy_network(self.spec, self.tensors)
 
     @property
     def decision_rule(self) -> DecisionRule:

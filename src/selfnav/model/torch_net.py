@@ -56,7 +56,10 @@ class SelfNavCNN(nn.Module):
 
     def outputs(self, images: torch.Tensor) -> torch.Tensor:
         """The head's outputs as :meth:`selfnav.model.NumpyCNN.outputs` gives them."""
-        z = self(images)
+        return self.head(self(images))
+
+    def head(self, z: torch.Tensor) -> torch.Tensor:
+        """Logits (n, outputs) to the head's outputs (an ensemble's mean logits too)."""
         if self.spec.heads == "softmax":
             return torch.softmax(z, dim=-1)
         return torch.cat((torch.sigmoid(z[:, :3]), z[:, 3:]), dim=1)

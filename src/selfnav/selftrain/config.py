@@ -11,7 +11,7 @@ from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 from selfnav.data.images import Downsample
-from selfnav.model.spec import DecisionRule
+from selfnav.model.spec import MAX_MEMBERS, DecisionRule
 from selfnav.model.training import TrainConfig
 from selfnav.sim.layouts import KINDS, check_kinds
 
@@ -60,6 +60,8 @@ class SelfTrainConfig:
             train on every round's states so far (0: a fresh network, ``train.epochs``).
         rule: the decision rule written into the model.
         eval_seeds, eval_decisions: each round's score on each validation world.
+        ensemble: networks trained each round on the same states (seeds ``train.seed``
+            + 0, 1, ...), kept as one model that averages their logits (1: one network).
     """
 
     rounds: int = 3
@@ -86,6 +88,7 @@ class SelfTrainConfig:
     rule: DecisionRule = field(default_factory=lambda: DecisionRule(safe_threshold=0.98))
     eval_seeds: int = 3
     eval_decisions: int = 3000
+    ensemble: int = 1
 
     def __post_init__(self) -> None:
         if self.rounds < 1:
@@ -104,6 +107,8 @@ class SelfTrainConfig:
             raise ValueError(f"downsampling must be stride or min, got {self.downsampling!r}")
         if self.eval_seeds < 1 or self.eval_decisions < 1:
             raise ValueError("eval_seeds and eval_decisions must be >= 1")
+        if not 1 <= self.ensemble <= MAX_MEMBERS:
+            raise ValueError(f"ensemble must be in 1..{MAX_MEMBERS}, got {self.ensemble}")
 
     def with_seed(self, seed: int) -> SelfTrainConfig:
         """The same run with another seed (the training seed follows it)."""
@@ -112,8 +117,11 @@ class SelfTrainConfig:
     def to_dict(self) -> dict[str, Any]:
         out = asdict(self)
         out["layouts"] = list(self.layouts)
-        if self.downsampling == "stride":  # only when set: older runs keep their config
-            del out["downsampling"]  # (``--resume``, reproduce's cached steps)
+        # Only when set: older runs keep their config (``--resume``, reproduce's cached steps).
+        if self.downsampling == "stride":
+            del out["downsampling"]
+        if self.ensemble == 1:
+            del out["ensemble"]
         return out
 
     def world_of(self, round_index: int, world_index: int) -> tuple[str, int]:

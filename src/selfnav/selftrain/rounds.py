@@ -345,11 +345,11 @@ def _selftrain(
     from tqdm.auto import tqdm
 
     from selfnav.model.store import load_model, save_model
-    from selfnav.model.training import train, write_curves_csv
+    from selfnav.model.training import train_group, write_curves_csv
 
     _check_or_write_config(out, config, resume)
     spec = ModelSpec.from_image_type(
-        config.image, heads="multilabel", downsampling=config.downsampling
+        config.image, heads="multilabel", downsampling=config.downsampling, members=config.ensemble
     )
     timings: dict[str, float] = {}
     rounds: list[dict[str, Any]] = []
@@ -398,12 +398,19 @@ def _selftrain(
         _lap(timings, f"round {k} data", t0, c0, worker_cpu[0])
         t0, c0 = time.perf_counter(), time.process_time()
         data = _training_set(out, k, config)
-        init, train_config = None, config.train
+        inits: list[dict[str, Any] | None] = [None] * spec.members
+        train_config = config.train
         if policy is not None and config.warm_epochs:
-            init = load_model(policy).tensors
+            inits = [*spec.split_members(load_model(policy).tensors)]
             train_config = replace(config.train, epochs=config.warm_epochs)
         shown = progress and backend == "local"
-        result = run_once(backend, address, train, data, spec, train_config, shown, init=init)
+        configs = [replace(train_config, seed=train_config.seed + i) for i in range(spec.members)]
+        nets = [data] * spec.members
+        group = run_once(backend, address, train_group, nets, spec.network(), configs, shown, inits)
+        result = replace(group[0], tensors=spec.join_members([r.tensors for r in group]))
+        if spec.members > 1:  # the summary is member 0's; each member's result beside it
+            keys = ("final_val_accuracy", "final_val_loss")
+            result.summary["members"] = [{key: r.summary[key] for key in keys} for r in group]
         _lap(timings, f"round {k} training", t0, c0)
         if round_dir.exists():
             shutil.rmtree(round_dir)

@@ -79,6 +79,17 @@ def test_decision_rule_takes_the_safest_move_that_makes_progress():
     assert rule.choose(outputs).tolist() == [0, 2, 1, 1]
     # A veto rules moves out; bias factors scale safety.
     assert rule.choose(outputs[:1], allowed=np.array([[False, True, True]])).tolist() == [2]
+    # Nothing near safe: numpy's sigmoid gives some 1e-19 where onnxruntime's gives 0;
+    # below the floor both count as equal and the most progress wins, in both forms
+    # and in the compiled rule.
+    hopeless = np.array([[2e-19, 1e-20, 3e-19, -0.3, 0.2, -0.1], [0, 0, 0, -0.3, 0.2, -0.1]])
+    assert rule.choose(hopeless).tolist() == [1, 1]
+    from selfnav.model.fused import _MULTILABEL, _choose
+
+    logits = np.array([-43.0, -46.0, -42.5, -0.3, 0.2, -0.1])
+    thresholds = np.array([rule.safe_threshold, rule.progress_margin_m, rule.safety_margin])
+    ones, free = np.ones(3), np.ones(3, dtype=np.bool_)
+    assert _choose(logits, _MULTILABEL, ones, False, free, thresholds, np.empty(9)) == 1
     with pytest.raises(ModelError, match="safe_threshold"):
         DecisionRule(safe_threshold=2.0)
 

@@ -14,7 +14,8 @@ draws in the same order: each run's trajectory is, bit for bit, what
 
 numba's on-disk cache of :func:`drive_run` is checked against this file alone, not the
 kernels it compiles in: a change to them (an ensemble's mean of logits in
-``decide_scan``) must come with an edit here, or a checkout's old cache keeps the old code.
+``decide_scan``, the floor of ``_safest``) must come with an edit here, or a checkout's
+old cache keeps the old code.
 """
 
 from __future__ import annotations

@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 
 from selfnav.data.images import PIXELS_OK, scan_pixels
 from selfnav.frames import SECTOR_HALF_WIDTH_DEG
-from selfnav.model.spec import DecisionRule
+from selfnav.model.spec import SAFETY_FLOOR, DecisionRule
 
 #: Bias-table rows in the order the kernel reads them (see ``OutputBiasTable``).
 SECTOR_ROWS = ("N", "E", "W", "S+", "S-")
@@ -291,7 +291,7 @@ def _choose(logits, head, factors, biased, allowed, rule, work):  # pragma: no c
         any_candidate = any_candidate or candidate
         score[m] = logits[3 + m] if candidate else -math.inf
     if not any_candidate:
-        return _argmax(p)
+        return _safest(p, logits)
     best = _argmax(score)
     safer = work[6:9]
     for m in range(3):
@@ -299,6 +299,23 @@ def _choose(logits, head, factors, biased, allowed, rule, work):  # pragma: no c
         safer[m] = p[m] if near else -math.inf
     alt = _argmax(safer)
     return alt if safer[alt] > p[best] + safety_margin else best
+
+
+@njit(cache=True, nogil=True)
+def _safest(p, logits):  # pragma: no cover - compiled
+    """:meth:`DecisionRule.choose` with no candidate: the safest move, safety below
+    :data:`~selfnav.model.spec.SAFETY_FLOOR` counting as equal, the most progress
+    breaking ties (a vetoed move, ``-inf``, stays out)."""
+    top = -math.inf
+    for m in range(3):
+        top = max(top, max(p[m], SAFETY_FLOOR) if p[m] > -math.inf else p[m])
+    best = 0
+    best_progress = -math.inf
+    for m in range(3):
+        q = max(p[m], SAFETY_FLOOR) if p[m] > -math.inf else p[m]
+        if q >= top and logits[3 + m] > best_progress:
+            best, best_progress = m, logits[3 + m]
+    return best
 
 
 @njit(cache=True, nogil=True)

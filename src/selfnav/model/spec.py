@@ -49,6 +49,10 @@ CHANNELS = (8, 16, 32)
 BN_EPS = 1e-5
 #: Output layers: the paper's softmax over the three moves, or per-move safety and progress.
 HEADS = ("softmax", "multilabel")
+#: With no candidate move, safety probabilities below this count as equal and the most
+#: progress breaks the tie: onnxruntime's sigmoid returns 0 for logits below about -18,
+#: where numpy's and torch's return some 1e-19, so there their orders would differ.
+SAFETY_FLOOR = 1e-6
 #: Most networks one model averages.
 MAX_MEMBERS = 16
 
@@ -284,8 +288,9 @@ class DecisionRule:
     A move is a candidate when its safety probability reaches ``safe_threshold``;
     among candidates the one with the most progress wins, except that a
     candidate within ``progress_margin_m`` of it that is safer by more than
-    ``safety_margin`` takes its place. With no candidate, the safest move wins.
-    Ties go to STRAIGHT, then LEFT, then RIGHT.
+    ``safety_margin`` takes its place. With no candidate, the safest move wins,
+    probabilities below :data:`SAFETY_FLOOR` counting as equal and the most progress
+    breaking ties. Other ties go to STRAIGHT, then LEFT, then RIGHT.
 
     Attributes:
         safe_threshold: smallest safety probability of a candidate, 0..1.
@@ -350,4 +355,7 @@ class DecisionRule:
         take_alt = safer[rows, alt] > safe[rows, best] + self.safety_margin
         choice = np.where(take_alt, alt, best)
         none = ~candidate.any(axis=1)
-        return np.where(none, np.argmax(safe, axis=1), choice).astype(np.int64)
+        floored = np.where(np.isfinite(safe), np.maximum(safe, SAFETY_FLOOR), safe)
+        tied = floored >= floored.max(axis=1, keepdims=True)
+        safest = np.argmax(np.where(tied, progress, -np.inf), axis=1)
+        return np.where(none, safest, choice).astype(np.int64)

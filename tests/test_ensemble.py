@@ -10,21 +10,18 @@ import pytest
 
 pytest.importorskip("torch", reason="training the members needs the train extra")
 
+from labelled_walk import labelled_walk
+
 from selfnav import World
 from selfnav.cli import main
-from selfnav.collection.branching import BranchingLabeller
 from selfnav.controllers.cnn import CNNController
-from selfnav.data.images import scan_to_image
-from selfnav.data.training_sets import LabelledSet, regret
 from selfnav.evaluation.protocol import evaluate
 from selfnav.model.numpy_net import NumpyCNN
 from selfnav.model.spec import MAX_MEMBERS, DecisionRule, ModelError, ModelSpec
 from selfnav.model.store import load_model, save_model
 from selfnav.model.training import TrainConfig, train_group
 from selfnav.selftrain.config import SelfTrainConfig
-from selfnav.selftrain.driving import drive
 from selfnav.selftrain.rounds import selftrain
-from selfnav.sim.compiled import Arena
 
 TINY = TrainConfig(
     learning_rate=2e-3, epochs=1, batch_size=64, optimizer="adam", validation_fraction=0.1
@@ -36,11 +33,7 @@ RULE = {"decision_rule": DecisionRule(safe_threshold=0.5).to_dict()}
 @pytest.fixture(scope="module")
 def scenes():
     """States a random walk visits in the default arena, labelled by branching."""
-    world = World.generate(seed=0)
-    visits = drive(world, None, 800, np.random.default_rng(0), starts="anywhere")
-    labels = BranchingLabeller(Arena.build(world), 3).label(visits.poses)
-    images = scan_to_image(visits.ranges, visits.bearings_deg, 0.0, rows=2)
-    data = LabelledSet(images, labels.safe, regret(labels.progress_m))
+    data, visits = labelled_walk(World.generate(seed=0), 800)
     return data, visits.ranges, visits.bearings_deg
 
 

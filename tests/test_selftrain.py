@@ -10,19 +10,19 @@ import pytest
 
 pytest.importorskip("torch", reason="self-training trains networks: the train extra")
 
+from labelled_walk import labelled_walk
+
 from selfnav import World, load_controller
 from selfnav.cli import main
-from selfnav.collection.branching import BranchingLabeller
 from selfnav.controllers.cnn import CNNController
 from selfnav.data.images import scan_to_image
-from selfnav.data.training_sets import LabelledSet, regret
+from selfnav.data.training_sets import regret
 from selfnav.model.spec import DecisionRule, ModelError, ModelSpec
 from selfnav.model.store import load_model, save_model
 from selfnav.model.training import TrainConfig, train
 from selfnav.selftrain.config import SelfTrainConfig, profile
 from selfnav.selftrain.driving import drive
 from selfnav.selftrain.rounds import selftrain
-from selfnav.sim.compiled import Arena
 
 TINY_TRAIN = TrainConfig(
     learning_rate=2e-3, epochs=1, batch_size=64, optimizer="adam", validation_fraction=0.1
@@ -43,11 +43,7 @@ def _tiny(**fields) -> SelfTrainConfig:
 
 @pytest.fixture(scope="module")
 def labelled():
-    world = World.generate(seed=7)
-    visits = drive(world, None, 3000, np.random.default_rng(0), starts="anywhere")
-    labels = BranchingLabeller(Arena.build(world), 3).label(visits.poses)
-    images = scan_to_image(visits.ranges, visits.bearings_deg, 0.0, rows=2)
-    return LabelledSet(images, labels.safe, regret(labels.progress_m))
+    return labelled_walk(World.generate(seed=7), 3000)[0]
 
 
 @pytest.fixture(scope="module")

@@ -274,7 +274,8 @@ def label_many(
 ):  # pragma: no cover - compiled
     """Fill ``progress`` (n, 3) and ``paths`` (n, 3, horizon + 1) for poses (n, 3).
 
-    A move safe at ``horizon`` but not at a deeper ``safety_horizon`` gets ``NaN``.
+    ``safety_horizon`` >= ``horizon`` (equal: no deeper search); a move safe at
+    ``horizon`` but not at a deeper ``safety_horizon`` gets ``NaN``.
     """  # fmt: skip
     longest = max(moves[1, 0], max(moves[2, 0], moves[3, 0]))
     extent = bumper[1] if bumper[0] == CIRCLE else math.hypot(bumper[2], bumper[3])
@@ -286,8 +287,8 @@ def label_many(
     for i in prange(poses.shape[0]):
         x, y, yaw = poses[i, 0], poses[i, 1], poses[i, 2]
         P, C, R = _near(x, y, reach, polygons, centres, radii)
-        scratch = np.empty((max(horizon, safety_horizon) + 2, 3))
-        current = np.zeros(max(horizon, safety_horizon) + 2, dtype=np.int64)
+        scratch = np.empty((safety_horizon + 2, 3))  # S >= H: room for both searches
+        current = np.zeros(safety_horizon + 2, dtype=np.int64)
         order = np.zeros((horizon + 2, 3), dtype=np.int64)
         for m in range(3):
             progress[i, m] = _best_sequence(

@@ -306,16 +306,19 @@ def _safest(p, logits):  # pragma: no cover - compiled
     """:meth:`DecisionRule.choose` with no candidate: the safest move, safety below
     :data:`~selfnav.model.spec.SAFETY_FLOOR` counting as equal, the most progress
     breaking ties (a vetoed move, ``-inf``, stays out)."""
-    top = -math.inf
-    for m in range(3):
-        top = max(top, max(p[m], SAFETY_FLOOR) if p[m] > -math.inf else p[m])
+    top = max(_floored(p[0]), max(_floored(p[1]), _floored(p[2])))
     best = 0
     best_progress = -math.inf
     for m in range(3):
-        q = max(p[m], SAFETY_FLOOR) if p[m] > -math.inf else p[m]
-        if q >= top and logits[3 + m] > best_progress:
+        if _floored(p[m]) >= top and logits[3 + m] > best_progress:
             best, best_progress = m, logits[3 + m]
     return best
+
+
+@njit(cache=True, nogil=True)
+def _floored(p):  # pragma: no cover - compiled
+    """A safety probability raised to the floor (a veto's ``-inf`` stays)."""
+    return max(p, SAFETY_FLOOR) if p > -math.inf else p
 
 
 @njit(cache=True, nogil=True)

@@ -23,6 +23,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
             "selfnav.decision",
             "selfnav.executors",
             "selfnav.frames",
+            "selfnav.kernel_cache",
             "selfnav.pools",
             "selfnav.readings",
             "selfnav.resources",

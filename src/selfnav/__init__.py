@@ -3,6 +3,8 @@
 The public API in one place; see the README for a tour.
 """
 
+# First, as numba picks a kernel's cache folder when it decorates it.
+import selfnav.kernel_cache  # noqa: F401  # isort: split
 from selfnav._version import __version__
 from selfnav.controllers.base import Controller
 from selfnav.controllers.registry import load_controller

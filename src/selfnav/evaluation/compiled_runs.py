@@ -12,10 +12,8 @@ simulator's random reset drawn from the simulator's own generator (numba's
 draws in the same order: each run's trajectory is, bit for bit, what
 :func:`selfnav.evaluation.rollout.drive` gives it.
 
-numba's on-disk cache of :func:`drive_run` is checked against this file alone, not the
-kernels it compiles in: a change to them (an ensemble's mean of logits in
-``decide_scan``, the floor of ``_safest``) must come with an edit here, or a checkout's
-old cache keeps the old code.
+The kernels it compiles in live in other files; :mod:`selfnav.kernel_cache` keys numba's
+cache folder by all kernel sources, so an edit to any of them recompiles this one too.
 """
 
 from __future__ import annotations

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import gc
 import hashlib
 import subprocess
 import sys
@@ -15,7 +16,7 @@ torch = pytest.importorskip("torch", reason="training needs the train extra")
 
 from synthetic_records import make_records
 
-from selfnav.data.training_sets import build_training_set
+from selfnav.data.training_sets import LabelledSet, build_training_set
 from selfnav.model import ModelSpec
 from selfnav.model.handwritten import HandwrittenStep
 from selfnav.model.torch_net import SelfNavCNN
@@ -126,7 +127,7 @@ import hashlib, sys
 import numpy as np
 sys.path.insert(0, {str(Path(__file__).parent)!r})
 from synthetic_records import make_records
-from selfnav.data.training_sets import build_training_set
+from selfnav.data.training_sets import LabelledSet, build_training_set
 from selfnav.model import ModelSpec
 from selfnav.model.training import TrainConfig, train, train_group
 data = build_training_set(make_records(120, seed=11), rows=2, per_decision=160, seed=1)
@@ -179,6 +180,30 @@ def test_adam_trains_by_the_handwritten_engine_too(data):
     assert not np.array_equal(
         hand.tensors["fc.weight"], SelfNavCNN(ModelSpec(rows=2)).tensors()["fc.weight"]
     )
+
+
+def _labelled(data) -> LabelledSet:
+    """The set's labels as branching labels: the labelled move alone is safe."""
+    safe = np.eye(3, dtype=bool)[data.labels]
+    return LabelledSet(data.images, safe, np.where(safe, 0.0, np.nan).astype(np.float32))
+
+
+def test_training_frees_its_step_by_reference_counting_alone(data):
+    # The step's maps are the biggest buffers of training: they go when the network is
+    # trained, not whenever the garbage collector next runs (a cycle would keep them).
+    def live_steps() -> int:
+        return sum(type(o) is HandwrittenStep for o in gc.get_objects())
+
+    gc.collect()
+    gc.disable()
+    try:
+        before = live_steps()
+        for spec in (ModelSpec(rows=2), ModelSpec(rows=2, heads="multilabel")):
+            labelled = data if spec.heads == "softmax" else _labelled(data)
+            train(labelled, spec, TINY, engine="handwritten")
+            assert live_steps() == before, spec.heads
+    finally:
+        gc.enable()
 
 
 def test_an_unknown_engine_is_refused(data):

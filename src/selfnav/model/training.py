@@ -418,7 +418,10 @@ class _AutogradStep:
 
     def __init__(self, member: _Member, objective: _Objective) -> None:
         self.member, self.objective = member, objective
-        self.forward = member.net.forward_centred
+
+    def forward(self, centred):
+        """The network's logits for centred images (its mode: the caller's)."""
+        return self.member.net.forward_centred(centred)
 
     def order(self, perm):
         """An epoch's shuffle as :meth:`train_batch` takes it."""
@@ -468,9 +471,8 @@ class _HandwrittenStep(_AutogradStep):
 
         super().__init__(member, objective)
         self.step = HandwrittenStep(member.net)
-        self.forward = self._forward
 
-    def _forward(self, centred):
+    def forward(self, centred):
         training = self.member.net.training
         out = self.step.forward(centred, training)
         return out.requires_grad_() if training else out

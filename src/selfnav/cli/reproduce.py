@@ -89,10 +89,6 @@ def run(args: argparse.Namespace) -> int:
         if args.workers
         else max(1, min(2, os.cpu_count() or 1))
     )
-    # The workers' fork server imports torch while this process imports the pipeline.
-    from selfnav.reproduce.runner import start_workers
-
-    start_workers(args.backend, workers)
     from selfnav.reproduce.pipeline import reproduce
 
     command = "selfnav " + " ".join(sys.argv[1:]) if sys.argv[1:2] == ["reproduce"] else ""

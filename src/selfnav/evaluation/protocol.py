@@ -286,8 +286,8 @@ class Evaluation:
             lines.append(
                 f"{label:14} {ident:16} {cells[0]:>15} {cells[1]:>15} {cells[2]:>16} "
                 f"{cells[3]:>15} {cells[4]:>15} {cells[5]:>9} {s['goal_arrivals']:>9} "
-                f"{s['collisions']:>10} {_percent(s['direction_bound']):>10} "
-                f"{_percent(s['direction_of_bound']):>10}"
+                f"{s['collisions']:>10} {percent(s['direction_bound']):>10} "
+                f"{percent(s['direction_of_bound']):>10}"
             )
         return "\n".join(lines)
 
@@ -300,8 +300,9 @@ def _jsonable(v: Any) -> bool:
     return True
 
 
-def _percent(value: float | None) -> str:
-    return "-" if value is None else f"{100 * value:.1f}%"
+def percent(value: float | None, digits: int = 1) -> str:
+    """A fraction as a table cell: ``12.3 %``, or ``-`` for none."""
+    return "-" if value is None else f"{100 * value:.{digits}f} %"
 
 
 def _bounds(runs: list[RunResult]) -> dict[str, float | None]:

@@ -25,7 +25,7 @@ from tqdm.auto import tqdm
 from selfnav import atomic
 from selfnav.controllers.registry import NEEDS_SIM, load_controller
 from selfnav.evaluation.metrics import bound_figures, summarise
-from selfnav.evaluation.protocol import UNSEEN_WORLD_SEED, RunResult, run_one
+from selfnav.evaluation.protocol import UNSEEN_WORLD_SEED, RunResult, percent, run_one
 from selfnav.evaluation.rollout import START_MODES
 from selfnav.pools import process_pool
 from selfnav.sim import layouts
@@ -142,11 +142,6 @@ class Suite:
         writer.writeheader()
         writer.writerows(rows)
         return buffer.getvalue()
-
-
-def percent(value: float | None, digits: int = 1) -> str:
-    """A fraction as a table cell: ``12.3 %``, or ``-`` for none."""
-    return "-" if value is None else f"{100 * value:.{digits}f} %"
 
 
 def _job(args: tuple) -> list[RunResult]:

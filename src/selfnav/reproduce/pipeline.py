@@ -13,7 +13,7 @@ import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from selfnav import atomic
 from selfnav.executors import BACKENDS, import_ray, ray_connection
@@ -21,7 +21,6 @@ from selfnav.reproduce.beyond import beyond_results, write_beyond
 from selfnav.reproduce.beyond import blocks as beyond_blocks
 from selfnav.reproduce.beyond_plan import BUDGETS, BeyondBudget, beyond_plan
 from selfnav.reproduce.beyond_steps import TASKS as BEYOND_TASKS
-from selfnav.reproduce.figures import EarlyFigures, write_figures
 from selfnav.reproduce.plan import Plan, plan
 from selfnav.reproduce.profiles import ReproduceProfile
 from selfnav.reproduce.report import write_report
@@ -29,6 +28,9 @@ from selfnav.reproduce.results import collect_results, write_json
 from selfnav.reproduce.runner import Runner, RunStats, Task, start_workers
 from selfnav.reproduce.step_kinds import BATCHES, TASKS
 from selfnav.reproduce.suite_step import publish, report_blocks, suite_task
+
+if TYPE_CHECKING:
+    from selfnav.reproduce.figures import EarlyFigures
 
 #: Names of the self-trained network's generalisation table files (``beyond-suite.json``...).
 BEYOND_SUITE_PREFIX = "beyond-"
@@ -87,8 +89,12 @@ def reproduce(
     started = time.perf_counter()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    the_plan = plan(profile)
+    # The workers' fork server imports torch while this process plans and imports the
+    # figures (and matplotlib: why they are imported here, not with this module).
     start_workers(backend, workers)
+    the_plan = plan(profile)
+    from selfnav.reproduce.figures import EarlyFigures, write_figures
+
     runner = Runner(
         out / CACHE_DIR,
         {**TASKS, "suite": suite_task},
@@ -102,7 +108,7 @@ def reproduce(
     )
     # One Ray connection serves every step (collection's chunks too), both sections.
     with ray_connection(address) if backend == "ray" else contextlib.nullcontext():
-        stats, drawn = _run_paper(the_plan, runner, out)
+        stats, drawn = _run_paper(the_plan, runner, EarlyFigures(the_plan, runner.cache, out))
         results = collect_results(the_plan, runner.cache)
         files: dict[str, Path] = {"results": write_json(results, out / "results.json")}
         files.update(write_figures(the_plan, runner.cache, results, out, drawn))
@@ -158,9 +164,10 @@ def reproduce(
     )
 
 
-def _run_paper(the_plan: Plan, runner: Runner, out: Path) -> tuple[RunStats, dict[str, Path]]:
+def _run_paper(
+    the_plan: Plan, runner: Runner, figures: EarlyFigures
+) -> tuple[RunStats, dict[str, Path]]:
     """The paper's steps, with the figures that need no results drawn beside them."""
-    figures = EarlyFigures(the_plan, runner.cache, out)
     runner.on_step = figures.step_done
     try:
         stats = runner.run([s for s in the_plan.steps() if s not in the_plan.extra])

@@ -14,7 +14,6 @@ from pathlib import Path
 from typing import Any
 
 from selfnav import atomic
-from selfnav.reproduce.figures import FIGURES
 from selfnav.reproduce.paper import paper_row
 from selfnav.vocabulary import FOLDERS
 
@@ -135,6 +134,8 @@ def blocks(
 ) -> list[tuple]:
     """The report's content, in order; ``extra`` (the "Beyond the paper" section) before
     "This run"."""
+    from selfnav.reproduce.figures import FIGURES  # with matplotlib: see pipeline.reproduce
+
     prof = results["profile"]
     out: list[tuple] = [
         ("h", 1, "selfnav: the paper's experiments, reproduced"),

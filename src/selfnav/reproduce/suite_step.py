@@ -17,7 +17,8 @@ from pathlib import Path
 from typing import Any
 
 from selfnav import atomic
-from selfnav.evaluation.suite import CONTROLLERS, MOTIONS, WORLDS, percent, run_suite, save_suite
+from selfnav.evaluation.protocol import percent
+from selfnav.evaluation.suite import CONTROLLERS, MOTIONS, WORLDS, run_suite, save_suite
 from selfnav.reproduce.runner import Step, StepCache
 from selfnav.reproduce.step_kinds import MODEL_DIR
 from selfnav.sim.realism import PROFILES

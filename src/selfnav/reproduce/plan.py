@@ -162,27 +162,25 @@ def _cnn_row(
     return Row(row_id, experiment, "cnn", label, settings, evals, models)
 
 
+def _supervised_row(profile: ReproduceProfile, expert: Step, image: str, experiment: str) -> Row:
+    """An experiment's benchmark: networks on ``image`` trained on the expert's data."""
+    models = [
+        train_step(profile, expert, f"supervised {image}", image, "supervised", "expert", s)
+        for s in range(profile.train_seeds)
+    ]
+    settings = {"image": image, "training_set": "supervised", "source": "expert"}
+    return _cnn_row(
+        profile, f"supervised/{image}", experiment, f"supervised, {image}", settings, models, {}
+    )
+
+
 def plan(profile: ReproduceProfile) -> Plan:
     """The steps and rows of both experiments and the reference controllers."""
     data = {m: data_step(profile, m) for m in ("unsupervised", "expert")}
     seeds = range(profile.train_seeds)
     rows: list[Row] = []
 
-    sup2 = [
-        train_step(profile, data["expert"], "supervised 2x67", "2x67", "supervised", "expert", s)
-        for s in seeds
-    ]
-    rows.append(
-        _cnn_row(
-            profile,
-            "supervised/2x67",
-            "training_bias",
-            "supervised, 2x67",
-            {"image": "2x67", "training_set": "supervised", "source": "expert"},
-            sup2,
-            {},
-        )
-    )
+    rows.append(_supervised_row(profile, data["expert"], "2x67", "training_bias"))
     for b in profile.biases:
         models = [
             train_step(
@@ -209,21 +207,7 @@ def plan(profile: ReproduceProfile) -> Plan:
             )
         )
 
-    sup1 = [
-        train_step(profile, data["expert"], "supervised 1x67", "1x67", "supervised", "expert", s)
-        for s in seeds
-    ]
-    rows.append(
-        _cnn_row(
-            profile,
-            "supervised/1x67",
-            "output_bias",
-            "supervised, 1x67",
-            {"image": "1x67", "training_set": "supervised", "source": "expert"},
-            sup1,
-            {},
-        )
-    )
+    rows.append(_supervised_row(profile, data["expert"], "1x67", "output_bias"))
     avoid = [
         train_step(
             profile,

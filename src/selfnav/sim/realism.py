@@ -74,10 +74,11 @@ class LidarRealism:
         scan_time_ms: how long one scan takes, beam 0 first (0: instantaneous, no skew).
     """
 
+    # The datasheet's model is the plain lidar's: its numbers are kept there.
     noise: bool = False
-    near_sigma_m: float = 0.01
-    near_limit_m: float = 1.0
-    far_sigma_fraction: float = 0.01
+    near_sigma_m: float = LidarConfig.near_sigma_m
+    near_limit_m: float = LidarConfig.near_limit_m
+    far_sigma_fraction: float = LidarConfig.far_sigma_fraction
     dropout_prob: float = 0.0
     spurious_prob: float = 0.0
     urg_beams: bool = False

@@ -74,7 +74,7 @@ def test_a_cache_directory_the_user_set_wins(package: Path, tmp_path: Path) -> N
     folder, kernel_cache = run_on(package, WHERE, NUMBA_CACHE_DIR=str(mine))
     assert folder == "None"
     assert Path(kernel_cache).parent == mine
-    assert not (package / "__pycache__").exists()
+    assert not list(package.glob("__pycache__/numba-*"))
 
 
 def test_a_new_digest_replaces_the_checkouts_old_folder(package: Path) -> None:

@@ -12,7 +12,10 @@ the labeller may see (``--views``) says where that ceiling comes from:
   reasoner on one scan that assumes the best of what it cannot see);
 * ``shadow``: the same, with the space behind each surface closed: the robot may only
   drive where the scan saw free (the rear, outside the field of view, stays open);
-* ``memory:K``: the surfaces of the last K scans, placed by the true poses.
+* ``memory:K``: the surfaces of the last K scans, placed by the true poses;
+* ``stride:K``: the surfaces of every K-th beam only, as a ``2x67`` image samples them
+  (K = 10), neighbours joined up to ``STRIDE_JUMP_M`` apart (a gap the bumper cannot
+  pass anyway).
 
 Scan surfaces are thin boxes along runs of neighbouring hits (a jump in range of more
 than ``JUMP_M`` breaks a run), simplified to ``SIMPLIFY_M``; isolated hits are small
@@ -49,9 +52,12 @@ from selfnav.sim.simulator import Simulator
 #: Neighbouring hits further apart than this lie on different surfaces, metres.
 JUMP_M = 0.15
 #: Surfaces are kept to this of the hits, metres (Douglas-Peucker).
-SIMPLIFY_M = 0.01
-#: Thickness of a surface box, and side of an isolated hit's square, metres.
-THICK_M = 0.02
+SIMPLIFY_M = 0.001
+#: Thickness of a surface box, and side of an isolated hit's square, metres: thin, as
+#: 1 cm of it already turns 1 % of the office's safe labels unsafe.
+THICK_M = 0.002
+#: Hits of a strided scan this close lie on one surface, metres (under the bumper's width).
+STRIDE_JUMP_M = 0.55
 #: Scan worlds sit this far from their (unused) walls, metres.
 OFFSET_M = 500.0
 
@@ -83,12 +89,15 @@ def segment_boxes(starts: NDArray, ends: NDArray) -> NDArray[np.float64]:
     return np.column_stack([mid, length, np.full(len(mid), THICK_M), yaw])
 
 
-def surfaces(xy: NDArray[np.float64], hit: NDArray[np.bool_]) -> NDArray[np.float64]:
-    """Boxes along the runs of neighbouring hits of one scan (beam order)."""
+def surfaces(
+    xy: NDArray[np.float64], hit: NDArray[np.bool_], jump_m: float = JUMP_M
+) -> NDArray[np.float64]:
+    """Boxes along the runs of neighbouring hits of one scan (beam order), a run broken
+    where two hits lie ``jump_m`` apart or more."""
     boxes = []
     run: list[int] = []
     for i in range(len(xy) + 1):
-        joins = i < len(xy) and hit[i] and bool(run) and np.hypot(*(xy[i] - xy[run[-1]])) < JUMP_M
+        joins = i < len(xy) and hit[i] and bool(run) and np.hypot(*(xy[i] - xy[run[-1]])) < jump_m
         if run and not joins:
             pts = xy[run]
             if len(run) == 1:
@@ -126,6 +135,7 @@ class LabelOracle:
         self.angles = sim.lidar.config.angles()
         self.far_m = sim.lidar.config.max_range_m
         memory = int(view.split(":")[1]) if view.startswith("memory:") else 1
+        self.stride = int(view.split(":")[1]) if view.startswith("stride:") else 1
         self.history: deque[NDArray] = deque(maxlen=memory)
         self.rule = DecisionRule()
         self.last: tuple[float, float] | None = None
@@ -159,13 +169,13 @@ class LabelOracle:
         if self.last is not None and np.hypot(x - self.last[0], y - self.last[1]) > 3.0:
             self.history.clear()  # a reset: earlier scans were of another place
         self.last = (x, y)
-        r = np.asarray(ranges, dtype=np.float64)
-        heading = yaw + self.angles
+        r = np.asarray(ranges, dtype=np.float64)[:: self.stride]
+        heading = (yaw + self.angles)[:: self.stride]
         hit = np.isfinite(r) & (r > 0)
         xy = np.column_stack(
             [x + np.where(hit, r, 0) * np.cos(heading), y + np.where(hit, r, 0) * np.sin(heading)]
         )
-        boxes = [surfaces(xy, hit)]
+        boxes = [surfaces(xy, hit, JUMP_M if self.stride == 1 else STRIDE_JUMP_M)]
         if self.view == "shadow":
             boxes.append(shadows(x, y, heading, r, self.far_m))
         self.history.append(np.vstack(boxes))
@@ -190,7 +200,7 @@ def main() -> None:
     parser.add_argument("--decisions", type=int, default=2000)
     parser.add_argument("--horizon", type=int, default=7)
     parser.add_argument("--safety-horizon", type=int, default=14)
-    parser.add_argument("--views", nargs="+", default=["map", "local:3", "scan", "shadow"])
+    parser.add_argument("--views", nargs="+", default=["map", "local:3", "scan", "stride:10"])
     args = parser.parse_args()
     for view in args.views:
         started = time.process_time()

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import warnings
 
 import numpy as np
 import pytest
@@ -226,3 +227,16 @@ def test_training_kernels_are_pinned_before_torch_unless_the_user_chose():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["False", "COMPATIBLE", "avx2", "AVX2"]
+
+
+def test_a_hopeless_safety_logit_reads_zero_without_a_warning():
+    spec = ModelSpec(rows=2, heads="multilabel")
+    torch.manual_seed(0)
+    net = SelfNavCNN(spec)
+    tensors = net.tensors()
+    tensors["fc.bias"] = tensors["fc.bias"] - np.float32(1e4)  # every logit far below -88
+    x = np.random.default_rng(0).integers(0, 256, (4, 2, 67)).astype(np.uint8)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        out = NumpyCNN(spec, tensors).outputs(x)
+    assert np.all(out[:, :3] == 0.0)

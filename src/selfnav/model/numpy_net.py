@@ -135,7 +135,8 @@ class NumpyCNN:
         if self.spec.heads == "softmax":
             return self.probabilities(images)
         z = self.logits(images)
-        safe = 1.0 / (1.0 + np.exp(-z[..., :3]))
+        with np.errstate(over="ignore"):  # exp(-z) = inf for z < -88: safety 0, as it is
+            safe = 1.0 / (1.0 + np.exp(-z[..., :3]))
         return np.concatenate((safe, z[..., 3:]), axis=-1).astype(np.float32)
 
 

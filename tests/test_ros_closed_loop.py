@@ -146,9 +146,16 @@ def test_vfh_drives_the_simulated_robot_to_the_goal_end_and_the_bag_becomes_reco
     # the graph made the very decisions Simulator.step makes, at the same poses: one
     # record each, from the start zone to the goal end
     decisions, where = _simulated_run(default_world, "vfh")
-    assert records.column("decision").to_pylist() == decisions
+    recorded = records.column("decision").to_pylist()
     xy = np.column_stack([records.column("x").to_numpy(), records.column("y").to_numpy()])
-    np.testing.assert_allclose(xy, where, atol=1e-6)
+    n = len(decisions)
+    assert recorded[:n] == decisions
+    np.testing.assert_allclose(xy[:n], where, atol=1e-6)
+    # the navigator may decide once more before the referee stops the graph, and then
+    # only from the goal end
+    at_goal = Simulator(default_world, seed=0).at_goal
+    assert len(recorded) - n <= 1, recorded[n:]
+    assert all(at_goal(Pose(float(x), float(y), 0.0)) for x, y in xy[n:]), xy[n:]
 
 
 @pytest.fixture(scope="module")

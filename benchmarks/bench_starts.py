@@ -38,7 +38,7 @@ def episodes(trajectory: Trajectory, labeller: BranchingLabeller) -> tuple[int, 
     """Episodes begun at a reset, how many began doomed, and how many of those collided."""
     t = trajectory
     ended = np.flatnonzero(t.collided | t.reached_goal)
-    firsts = ended[:-1] + 1 if len(ended) and ended[-1] == len(t.collided) - 1 else ended + 1
+    firsts = ended[ended < len(t.collided) - 1] + 1  # a last move's end starts nothing
     if len(firsts) == 0:
         return 0, 0, 0
     doomed = ~labeller.label(t.starts[firsts]).safe.any(axis=1)

@@ -127,9 +127,9 @@ import hashlib, sys
 import numpy as np
 sys.path.insert(0, {str(Path(__file__).parent)!r})
 from synthetic_records import make_records
-from selfnav.data.training_sets import LabelledSet, build_training_set
+from selfnav.data.training_sets import build_training_set
 from selfnav.model import ModelSpec
-from selfnav.model.training import TrainConfig, train, train_group
+from selfnav.model.training import TrainConfig, train
 data = build_training_set(make_records(120, seed=11), rows=2, per_decision=160, seed=1)
 config = TrainConfig(**{TINY.__dict__!r})
 tensors = train(data, ModelSpec(rows=2), config, engine="handwritten").tensors

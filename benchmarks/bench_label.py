@@ -21,8 +21,8 @@ import numba
 import numpy as np
 
 from selfnav import World
-from selfnav.collection.branching import BranchingLabeller
 from selfnav.sim import layouts
+from selfnav.sim.branching import BranchingLabeller
 from selfnav.sim.compiled import Arena
 
 

@@ -37,13 +37,13 @@ from collections import deque
 import numpy as np
 from numpy.typing import NDArray
 
-from selfnav.collection.branching import BranchingLabeller
 from selfnav.decision import Decision
 from selfnav.evaluation.lockstep import drive_together
 from selfnav.evaluation.metrics import run_metrics
 from selfnav.evaluation.protocol import UNSEEN_WORLD_SEED, shortest_paths
 from selfnav.model.spec import CLASSES, DecisionRule
 from selfnav.sim import layouts
+from selfnav.sim.branching import BranchingLabeller
 from selfnav.sim.compiled import Arena
 from selfnav.sim.geometry import point_polygon_distance
 from selfnav.sim.obstacles import Obstacles

@@ -3,8 +3,8 @@
 The protocol resets the robot to a random point of a random start zone with a random
 yaw. The robot can neither stop nor turn on the spot, so a pose facing a wall or a
 desk corner too closely is *doomed*: no move has a collision-free continuation of
-``S`` more moves (``BranchingLabeller`` at ``H = 7``, safety horizon ``S``), and any
-controller collides within ``S + 1`` moves. Their share caps every controller's success
+``S`` = 14 more moves (:class:`selfnav.sim.starts.StartCheck`), and any controller
+collides within ``S + 1`` moves. Their share caps every controller's success
 under the paper's random starts. With ``--model``, the model's own evaluation
 (2 seeds x ``--decisions`` per world) is split into the episodes that began at a
 doomed start and the others.
@@ -20,28 +20,27 @@ import json
 
 import numpy as np
 
-from selfnav.collection.branching import BranchingLabeller
 from selfnav.evaluation.protocol import UNSEEN_WORLD_SEED, evaluate
 from selfnav.evaluation.rollout import Trajectory
 from selfnav.sim import layouts
-from selfnav.sim.compiled import Arena
 from selfnav.sim.simulator import Simulator
+from selfnav.sim.starts import SAFETY_HORIZON, StartCheck
 
 
-def doomed_share(labeller: BranchingLabeller, sim: Simulator, starts: int) -> float:
+def doomed_share(check: StartCheck, sim: Simulator, starts: int) -> float:
     """Share of ``starts`` random resets of ``sim`` with no safe move."""
-    poses = np.array([[p.x, p.y, p.yaw] for p in (sim.reset() for _ in range(starts))])
-    return float((~labeller.label(poses).safe.any(axis=1)).mean())
+    poses = np.array([sim.reset().as_array() for _ in range(starts)])
+    return float(check.doomed(poses).mean())
 
 
-def episodes(trajectory: Trajectory, labeller: BranchingLabeller) -> tuple[int, int, int]:
+def episodes(trajectory: Trajectory, check: StartCheck) -> tuple[int, int, int]:
     """Episodes begun at a reset, how many began doomed, and how many of those collided."""
     t = trajectory
     ended = np.flatnonzero(t.collided | t.reached_goal)
     firsts = ended[ended < len(t.collided) - 1] + 1  # a last move's end starts nothing
     if len(firsts) == 0:
         return 0, 0, 0
-    doomed = ~labeller.label(t.starts[firsts]).safe.any(axis=1)
+    doomed = check.doomed(t.starts[firsts])
     finish = np.searchsorted(ended, firsts)  # the decision each such episode ends at
     collided = np.array([i < len(ended) and bool(t.collided[ended[i]]) for i in finish], dtype=bool)
     return len(firsts), int(doomed.sum()), int((doomed & collided).sum())
@@ -52,7 +51,6 @@ def main() -> None:
     parser.add_argument("--kinds", nargs="+", choices=layouts.KINDS, default=["office"])
     parser.add_argument("--worlds", type=int, default=10)
     parser.add_argument("--starts", type=int, default=300, help="random resets per world")
-    parser.add_argument("--safety-horizon", type=int, default=14)
     parser.add_argument("--model", help="also split this model's evaluation by its starts")
     parser.add_argument("--decisions", type=int, default=3000)
     args = parser.parse_args()
@@ -60,18 +58,18 @@ def main() -> None:
         shares, counts = [], np.zeros(5, dtype=int)
         for k in range(args.worlds):
             world = layouts.generate(kind, UNSEEN_WORLD_SEED + k)
-            labeller = BranchingLabeller(Arena.build(world), 7, args.safety_horizon)
-            shares.append(doomed_share(labeller, Simulator(world, seed=0), args.starts))
+            check = StartCheck(world)
+            shares.append(doomed_share(check, Simulator(world, seed=0), args.starts))
             if args.model:
                 e = evaluate(args.model, world=world, seeds=2, decisions=args.decisions)
                 for run in e.runs:
                     m = run.metrics
-                    counts += [*episodes(run.trajectory, labeller), m.goal_arrivals, m.collisions]
+                    counts += [*episodes(run.trajectory, check), m.goal_arrivals, m.collisions]
         row = {
             "kind": kind,
             "worlds": args.worlds,
             "starts_per_world": args.starts,
-            "safety_horizon": args.safety_horizon,
+            "safety_horizon": SAFETY_HORIZON,
             "doomed_starts_percent": round(100 * float(np.mean(shares)), 2),
             "worst_world_percent": round(100 * max(shares), 2),
         }

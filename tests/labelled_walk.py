@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 
 from selfnav import World
-from selfnav.collection.branching import BranchingLabeller
 from selfnav.data.images import scan_to_image
 from selfnav.data.training_sets import LabelledSet, regret
 from selfnav.selftrain.driving import Visits, drive
+from selfnav.sim.branching import BranchingLabeller
 from selfnav.sim.compiled import Arena
 
 

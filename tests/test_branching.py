@@ -6,14 +6,14 @@ import numpy as np
 import pytest
 
 from selfnav import Box, Simulator, World
-from selfnav.collection.branching import (
+from selfnav.frames import Pose
+from selfnav.sim import layouts
+from selfnav.sim.branching import (
     MAX_SAFETY_HORIZON,
     BranchingLabeller,
     _circles_clear,
     reference_labels,
 )
-from selfnav.frames import Pose
-from selfnav.sim import layouts
 from selfnav.sim.compiled import Arena
 
 

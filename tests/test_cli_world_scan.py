@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from selfnav import World
+from selfnav import Box, StartZone, World
 from selfnav.cli import main
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -71,6 +71,21 @@ def test_world_check_accepts_a_good_file(world_file, capsys):
     out = capsys.readouterr().out
     assert "valid" in out
     assert World.load(world_file).world_id in out
+
+
+def test_world_check_reports_doomed_starts(tmp_path, capsys):
+    # A zone across a 2 m corridor: facing a wall, the robot cannot turn away in time.
+    walls = (Box(4.0, 10.0, 6.0, 0.1), Box(4.0, 12.1, 6.0, 0.1))
+    zones = (StartZone(4.0, 2.0, 0.5), StartZone(4.0, 11.05, 0.5))
+    path = tmp_path / "cramped.json"
+    World(8.0, 20.0, walls, zones).save(path)
+    assert main(["world", "--check", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "start_zones[1]: " in out and "starts checked are doomed" in out
+    assert "start_zones[0]: " not in out and "every start zone is fair" not in out
+    World(8.0, 20.0, walls, zones[:1]).save(path)
+    assert main(["world", "--check", str(path)]) == 0
+    assert "every start zone is fair" in capsys.readouterr().out
 
 
 def test_world_check_can_draw_with_tiles(world_file, tmp_path):

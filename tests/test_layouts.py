@@ -10,19 +10,21 @@ import pytest
 
 from selfnav import Box, Simulator, StartZone, World
 from selfnav.cli import main
-from selfnav.sim import arena_variants, layouts
+from selfnav.sim import arena_variants, layouts, starts
+from selfnav.sim.starts import StartCheck
 
 KINDS = list(layouts.BUILT)
-#: Worlds as generated before the box fields and built layouts shared one registry
-#: (sha256 of ``to_json()``, first 16 hex digits): a kind and seed still give these bytes.
+#: Worlds as generated (sha256 of ``to_json()``, first 16 hex digits): a kind and seed
+#: give these bytes. The box fields' are older than the shared registry; the built
+#: layouts' date from their fair start zones.
 BEFORE = {
     ("arena", 1000): "49383e855f421eae",
     ("rotated", 1000): "acd90cb209c92c64",
     ("walls", 4): "1b76537e39682d44",
-    ("corridors", 1000): "1f124f67fbd5fdb2",
-    ("office", 4): "313921122a996270",
-    ("maze", 1000): "b7d303e3219978ea",
-    ("forest", 0): "0e79336862a2ce1b",
+    ("corridors", 1000): "8598ec123fa0add5",
+    ("office", 4): "090a7d2fb33bee3d",
+    ("maze", 1000): "178dd68a249d5796",
+    ("forest", 0): "85d55ca4ca280d4d",
 }
 
 
@@ -61,6 +63,28 @@ def test_every_layout_is_passable_from_the_start_zone_to_the_goal_end(layout):
     for zone in layout.start_zones:
         j, i = int(zone.y // reach.cell_m), int(zone.x // reach.cell_m)
         assert reach.reachable[j, i], zone
+
+
+def test_no_random_start_in_a_layout_is_doomed(layout):
+    # The robot can neither stop nor turn on the spot: from a start facing a wall too
+    # closely every sequence of moves collides. Random resets (the simulator's own draws,
+    # not the grid the layouts are checked on) all have a move that survives S moves.
+    sim = Simulator(layout, seed=1)
+    starts = np.array([sim.reset().as_array() for _ in range(300)])
+    assert not StartCheck(layout).doomed(starts).any()
+
+
+def test_a_start_zone_facing_a_wall_from_too_close_is_not_kept():
+    # A corridor 2 m wide: the robot's tightest turn (0.95 m radius) cannot fit across it.
+    walls = (Box(4.0, 10.0, 6.0, 0.1), Box(4.0, 12.1, 6.0, 0.1))
+    cramped = World(8.0, 20.0, walls, (StartZone(4.0, 2.0, 0.5), StartZone(4.0, 11.05, 0.5)))
+    check = StartCheck(cramped)
+    zone_0, corridor = cramped.start_zones
+    assert check.fair(zone_0) and not check.fair(corridor)
+    (fine, checked), (lost, _) = check.counts()
+    assert fine == 0 and checked == 25 * starts.YAWS
+    # Facing north or south across the corridor, from anywhere in the zone.
+    assert 0 < lost < checked
 
 
 def test_layout_worlds_load_back_as_format_2_with_their_kind(layout, tmp_path):

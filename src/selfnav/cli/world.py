@@ -93,8 +93,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 def check(path: Path) -> World:
     """Validate a world file for form, then for use: the bumper in each start zone, and a
     way through free space to the goal end (goal bearing 0). Prints a report; raises on
-    the first problem."""
+    the first problem. Doomed starts (:mod:`selfnav.sim.starts`) are reported, not
+    refused: the paper's arena has a few."""
     from selfnav.sim.shapes import WorldError
+    from selfnav.sim.starts import SAFETY_HORIZON, StartCheck
     from selfnav.sim.usability import goal_point_problem, goal_reachable, zone_problems
 
     world = World.load(path)
@@ -121,6 +123,16 @@ def check(path: Path) -> World:
     if g is not None:
         print(f"{path}: the robot's bumper fits within {g.r:g} m of the goal point")
     print(f"{path}: {target} is reachable from the start zones")
+    counts = StartCheck(world).counts()
+    for i, (lost, checked) in enumerate(counts):
+        if lost:
+            print(
+                f"{path}: start_zones[{i}]: {lost} of {checked} starts checked are doomed: "
+                f"no move survives {SAFETY_HORIZON} more (the robot can neither stop nor turn "
+                "on the spot), so a reset there may collide whatever the controller does"
+            )
+    if not any(lost for lost, _ in counts):
+        print(f"{path}: every start zone is fair: none of the starts checked is doomed")
     return world
 
 

@@ -4,6 +4,6 @@
   network (or at random), with a little exploration: the states it visits;
 * :mod:`selfnav.selftrain.config` - the profiles (``quick``, ``full``) and options;
 * :mod:`selfnav.selftrain.rounds` - the rounds themselves: chunks of states from
-  generated worlds labelled by :mod:`selfnav.collection.branching`, stored as
+  generated worlds labelled by :mod:`selfnav.sim.branching`, stored as
   records, a multi-label network trained on all of them, evaluated, resumable.
 """

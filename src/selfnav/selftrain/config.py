@@ -10,10 +10,10 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
-from selfnav.collection.branching import MAX_SAFETY_HORIZON
 from selfnav.data.images import Downsample
 from selfnav.model.spec import MAX_MEMBERS, DecisionRule
 from selfnav.model.training import TrainConfig
+from selfnav.sim.branching import MAX_SAFETY_HORIZON
 from selfnav.sim.layouts import KINDS, check_kinds
 
 #: Training worlds are generated with seeds from here on: far from the default arena

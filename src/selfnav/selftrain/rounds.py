@@ -5,7 +5,7 @@ round k >= 1 drives the network of round k - 1, with a share ``epsilon`` of
 random moves, from the start zones. Each round drives in its own generated
 worlds (layout kinds in turn, seeds from :data:`~selfnav.selftrain.config.TRAIN_WORLD_SEED`,
 never an evaluation world), labels every visited state with
-:class:`~selfnav.collection.branching.BranchingLabeller` (the robot's own
+:class:`~selfnav.sim.branching.BranchingLabeller` (the robot's own
 simulated trials: no human, no planner at run time) and stores them as
 ``selfnav-records/2`` shards, one per world. A fresh multi-label network is then
 trained on every round's states so far (the data only grows, as in DAgger),
@@ -46,7 +46,6 @@ import numpy as np
 import pyarrow as pa
 
 from selfnav import atomic
-from selfnav.collection.branching import BranchingLabeller
 from selfnav.data import records
 from selfnav.data.training_sets import LabelledSet, labelled_set
 from selfnav.executors import (
@@ -62,6 +61,7 @@ from selfnav.model.spec import ModelSpec
 from selfnav.selftrain.config import VALIDATION_KINDS, VALIDATION_WORLD_SEED, SelfTrainConfig
 from selfnav.selftrain.driving import drive
 from selfnav.sim import layouts
+from selfnav.sim.branching import BranchingLabeller
 from selfnav.sim.compiled import Arena
 
 SELFTRAIN_FORMAT = "selfnav-selftrain/1"

@@ -18,10 +18,15 @@ built layouts with rooms and walls, each checked passable for the bumper.
 
 Every built layout puts start zone 0 at the south centre and leaves the goal end
 (the north wall, as the paper's arena) open. A layout is kept only if
-:func:`passable` finds a path for the bumper from start zone 0 to the goal end;
-otherwise the next candidate from the same seed is drawn, so a seed still gives
-one world, byte for byte. Walls are thin boxes: the lidar and the swept
+:func:`passable` finds a path for the bumper from start zone 0 to the goal end and
+zone 0 is fair; otherwise the next candidate from the same seed is drawn, so a seed
+still gives one world, byte for byte. Walls are thin boxes: the lidar and the swept
 collision see them as they see any box.
+
+Start zones are **fair** (:mod:`selfnav.sim.starts`): from no pose checked in one is
+every sequence of moves doomed to collide, for the default robot. Random resets in
+zones that were not once ended 12 % of the office's traverses and 5 % of the
+corridors' (BENCHMARKS.md, "Doomed starts").
 """
 
 from __future__ import annotations
@@ -37,6 +42,7 @@ from numba import njit
 from numpy.typing import NDArray
 
 from selfnav.sim.shapes import Box, StartZone, WorldError
+from selfnav.sim.starts import StartCheck
 from selfnav.sim.world import World
 
 #: Box-field kinds: ``ArenaConfig`` options by name (``arena`` is the paper's).
@@ -61,8 +67,17 @@ PASS_CELL_M = 0.1
 GOAL_MARGIN_M = 1.0
 #: Thickness of interior walls, metres.
 WALL_M = 0.15
-#: Radius of the layouts' start zones, metres.
-ZONE_RADIUS_M = 0.75
+#: Radius of the layouts' start zones, metres: zone 0's rim, 1.5 m from the south wall,
+#: leaves the robot room to turn away from it.
+ZONE_RADIUS_M = 0.5
+#: Least distance between two start zones' centres, metres.
+ZONE_SPACING_M = 3.0
+#: Clearance a zone's centre needs beyond the zone's radius before it is checked: about
+#: what the robot's tightest turns (0.95 m radius) sweep. Only a first cut: the check is
+#: the labeller's.
+TURN_ROOM_M = 0.9
+#: Candidate zones checked in one layout before it settles for fewer zones.
+_ZONE_CHECKS = 60
 _ATTEMPTS = 50
 
 
@@ -74,11 +89,13 @@ class Passability:
         reachable: (rows, columns) cells whose centre the robot reaches from start zone 0.
         cell_m: cell size, metres; cell (j, i) has its centre at ((i + .5) c, (j + .5) c).
         to_goal: whether a reachable cell lies in the goal end.
+        clearance: (rows, columns) each cell centre's distance to the nearest obstacle, m.
     """
 
     reachable: NDArray[np.bool_]
     cell_m: float
     to_goal: bool
+    clearance: NDArray[np.float64]
 
 
 @njit(cache=True)
@@ -122,7 +139,8 @@ def passable(
     xs = (np.arange(cols) + 0.5) * cell_m
     ys = (np.arange(rows) + 0.5) * cell_m
     grid = np.stack(np.meshgrid(xs, ys), axis=-1).reshape(-1, 2)
-    free = (world.clearance(grid) > radius_m + cell_m / 2).reshape(rows, cols)
+    clearance = world.clearance(grid).reshape(rows, cols)
+    free = clearance > radius_m + cell_m / 2
     zone = world.start_zones[0]
     seen = _flood(free, min(rows - 1, int(zone.y // cell_m)), min(cols - 1, int(zone.x // cell_m)))
     if world.goal is not None:
@@ -132,7 +150,7 @@ def passable(
     else:
         goal = np.zeros_like(seen)
         goal[ys >= world.length - goal_margin_m] = True
-    return Passability(seen, cell_m, bool((seen & goal).any()))
+    return Passability(seen, cell_m, bool((seen & goal).any()), clearance)
 
 
 # -- building blocks --------------------------------------------------------------------
@@ -210,21 +228,29 @@ def _box_gap(a: Box, b: Box) -> float:
 
 def _zones(
     probe: World, reach: Passability, rng: np.random.Generator, n_zones: int
-) -> tuple[StartZone, ...]:
-    """Zone 0 (``probe``'s only one) and others at random free points it reaches."""
+) -> tuple[StartZone, ...] | None:
+    """Zone 0 (``probe``'s only one) and others at random open points it reaches,
+    :data:`ZONE_SPACING_M` apart, each kept only if it is fair (:meth:`StartCheck.fair`); None
+    when zone 0 is not."""
     first = probe.start_zones[0]
-    zones = [first]
-    cells = np.argwhere(reach.reachable)
-    for _ in range(2000):
-        if len(zones) == n_zones or len(cells) == 0:
+    check = StartCheck(probe)
+    if not check.fair(first):
+        return None
+    j, i = np.nonzero(reach.reachable & (reach.clearance > first.r + TURN_ROOM_M))
+    xs, ys = (i + 0.5) * reach.cell_m, (j + 0.5) * reach.cell_m
+    keep = ys <= probe.length - 3.0
+    candidates = np.column_stack([xs[keep], ys[keep]])
+    zones, checks = [first], 0
+    for cx, cy in candidates[rng.permutation(len(candidates))]:
+        if len(zones) == n_zones or checks == _ZONE_CHECKS:
             break
-        j, i = cells[rng.integers(len(cells))]
-        x, y = _r((i + 0.5) * reach.cell_m), _r((j + 0.5) * reach.cell_m)
-        if y > probe.length - 3.0 or probe.clearance(np.array([[x, y]]))[0] <= first.r + 0.05:
+        x, y = _r(cx), _r(cy)
+        if any(math.hypot(x - z.x, y - z.y) < ZONE_SPACING_M for z in zones):
             continue
-        if any(math.hypot(x - z.x, y - z.y) < 4 * first.r for z in zones):
-            continue
-        zones.append(StartZone(x, y, first.r))
+        checks += 1
+        zone = StartZone(x, y, first.r)
+        if check.fair(zone):
+            zones.append(zone)
     return tuple(zones)
 
 
@@ -365,6 +391,7 @@ def generate(kind: str = "arena", seed: int = 0, n_zones: int = 6, **options: An
         first = StartZone(_r(width / 2), 2.0, ZONE_RADIUS_M)
         probe = World(width, length, tuple(boxes), (first,), kind=kind)
         reach = passable(probe)
-        if reach.to_goal:
-            return World(width, length, probe.boxes, _zones(probe, reach, rng, n_zones), kind=kind)
+        zones = _zones(probe, reach, rng, n_zones) if reach.to_goal else None
+        if zones is not None:
+            return World(width, length, probe.boxes, zones, kind=kind)
     raise WorldError(f"no passable {kind} layout for seed {seed} in {_ATTEMPTS} attempts")

@@ -1,0 +1,81 @@
+"""Starts a robot can survive: which start zones are fair.
+
+The robot can neither stop nor turn on the spot (its tightest turn has a 0.95 m
+radius), so from a pose facing a wall or a desk from too close every sequence of
+moves collides: the start is *doomed*, whatever the controller does. Such resets
+once ended 12 % of the office's traverses and 5 % of the corridors'
+(BENCHMARKS.md, "Doomed starts"): a measure of the world, not of the controller.
+
+A pose is doomed when no move has a collision-free continuation of
+:data:`SAFETY_HORIZON` moves by the exact labeller (:mod:`selfnav.sim.branching`). A
+start zone is *fair* when no pose checked in it is: the centre, the rim and half-way
+out, at :data:`YAWS` yaws each. The built layouts keep only fair zones;
+``selfnav world --check`` reports the doomed starts of any world's zones.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from selfnav.sim.branching import BranchingLabeller
+from selfnav.sim.compiled import Arena
+from selfnav.sim.kinematics import RobotConfig
+from selfnav.sim.shapes import StartZone
+from selfnav.sim.usability import fit_radius
+from selfnav.sim.world import World
+
+#: Moves a start must be able to survive after its first (the labeller's S).
+SAFETY_HORIZON = 14
+#: Yaws tried at each point of a start zone.
+YAWS = 16
+#: Rings of points checked in a zone (fractions of its radius) and points on each:
+#: the rim first, where starts are most often doomed.
+_RINGS = ((0.0, 1), (1.0, 16), (0.5, 8))
+
+
+class StartCheck:
+    """Which starts of one world are doomed for one robot (goal bearing 0: reaching the
+    goal end on the way counts as surviving)."""
+
+    def __init__(self, world: World, robot: RobotConfig | None = None) -> None:
+        self.world = world
+        self.robot = robot or RobotConfig()
+        self._labeller = BranchingLabeller(Arena.build(world, self.robot), 0, SAFETY_HORIZON)
+
+    def poses(self, zone: StartZone) -> list[NDArray[np.float64]]:
+        """Poses ``[x, y, yaw]`` checked in ``zone``, one batch per ring: the points
+        where the bumper fits, each at :data:`YAWS` yaws."""
+        need = fit_radius(self.robot)
+        yaws = np.linspace(-math.pi, math.pi, YAWS, endpoint=False)
+        batches = []
+        for ring, n in _RINGS:
+            angles = 2 * math.pi * np.arange(n) / n
+            radius = ring * zone.r
+            x, y = zone.x + radius * np.cos(angles), zone.y + radius * np.sin(angles)
+            points = np.stack([x, y], 1)
+            points = points[self.world.clearance(points) > need]
+            batches.append(
+                np.column_stack([np.repeat(points, len(yaws), 0), np.tile(yaws, len(points))])
+            )
+        return batches
+
+    def doomed(self, poses: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """Which of ``poses`` (n, 3) have no move that survives :data:`SAFETY_HORIZON`
+        more."""
+        return ~np.any(self._labeller.label(poses).safe, axis=1)
+
+    def fair(self, zone: StartZone) -> bool:
+        """Whether no start checked in ``zone`` is doomed (stops at the first ring with
+        one)."""
+        return not any(self.doomed(p).any() for p in self.poses(zone))
+
+    def counts(self) -> list[tuple[int, int]]:
+        """Per start zone, ``(doomed, checked)`` starts."""
+        out = []
+        for zone in self.world.start_zones:
+            poses = np.concatenate(self.poses(zone))
+            out.append((int(self.doomed(poses).sum()), len(poses)))
+        return out

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import hashlib
+import itertools
 import json
+import math
 
 import numpy as np
 import pytest
@@ -21,10 +23,10 @@ BEFORE = {
     ("arena", 1000): "49383e855f421eae",
     ("rotated", 1000): "acd90cb209c92c64",
     ("walls", 4): "1b76537e39682d44",
-    ("corridors", 1000): "8598ec123fa0add5",
-    ("office", 4): "090a7d2fb33bee3d",
-    ("maze", 1000): "178dd68a249d5796",
-    ("forest", 0): "85d55ca4ca280d4d",
+    ("corridors", 1000): "ddf2dfd172f404d4",
+    ("office", 4): "8fb753fd0b25a874",
+    ("maze", 1000): "e954214bdca2466f",
+    ("forest", 0): "1b3e524e97d34914",
 }
 
 
@@ -72,6 +74,14 @@ def test_no_random_start_in_a_layout_is_doomed(layout):
     sim = Simulator(layout, seed=1)
     starts = np.array([sim.reset().as_array() for _ in range(300)])
     assert not StartCheck(layout).doomed(starts).any()
+
+
+def test_start_zones_are_spread_over_the_course(layout):
+    zones = layout.start_zones
+    gaps = [math.hypot(a.x - b.x, a.y - b.y) for a, b in itertools.combinations(zones, 2)]
+    assert min(gaps) >= layouts.ZONE_SPACING_M
+    # Starts in the far half too, not only in the open south where zone 0 is.
+    assert max(z.y for z in zones) > layout.length / 2
 
 
 def test_a_start_zone_facing_a_wall_from_too_close_is_not_kept():

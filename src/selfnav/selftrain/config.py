@@ -59,7 +59,11 @@ class SelfTrainConfig:
             so rooms, corridors, mazes and posts are seen as well as box fields.
         epsilon: share of random moves while the network drives.
         random_episode: moves per random-walk episode in round 0 (from random poses).
-        policy_starts: ``zones`` or ``anywhere``: where a driven robot starts again.
+        policy_starts: ``anywhere`` or ``zones``: where a driven robot starts again.
+            Anywhere: since the built layouts' zones are fair (in the open), zone starts
+            no longer show the network the cramped spots it must escape; on fair
+            worlds, two full runs each finished more office traverses from anywhere
+            (52 and 55 % against 31 and 50 %; BENCHMARKS.md, "Fair start zones").
         train: the training settings (round 0: a fresh network).
         warm_epochs: epochs of rounds k >= 1, which start from round k - 1's network and
             train on every round's states so far (0: a fresh network, ``train.epochs``).
@@ -80,7 +84,7 @@ class SelfTrainConfig:
     layouts: tuple[str, ...] = TRAINING_KINDS
     epsilon: float = 0.1
     random_episode: int = 30
-    policy_starts: str = "zones"
+    policy_starts: str = "anywhere"
     train: TrainConfig = field(
         default_factory=lambda: TrainConfig(
             learning_rate=2e-3,

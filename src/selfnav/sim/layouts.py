@@ -26,7 +26,9 @@ collision see them as they see any box.
 Start zones are **fair** (:mod:`selfnav.sim.starts`): from no pose checked in one is
 every sequence of moves doomed to collide, for the default robot. Random resets in
 zones that were not once ended 12 % of the office's traverses and 5 % of the
-corridors' (BENCHMARKS.md, "Doomed starts").
+corridors' (BENCHMARKS.md, "Doomed starts"). Besides zone 0 there is one zone in each
+band across the goal direction, so starts spread over the course as in the paper's
+arena; a band with no fair point (a cramped office) has none.
 """
 
 from __future__ import annotations
@@ -69,15 +71,15 @@ GOAL_MARGIN_M = 1.0
 WALL_M = 0.15
 #: Radius of the layouts' start zones, metres: zone 0's rim, 1.5 m from the south wall,
 #: leaves the robot room to turn away from it.
-ZONE_RADIUS_M = 0.5
+ZONE_RADIUS_M = 0.3
 #: Least distance between two start zones' centres, metres.
 ZONE_SPACING_M = 3.0
 #: Clearance a zone's centre needs beyond the zone's radius before it is checked: about
 #: what the robot's tightest turns (0.95 m radius) sweep. Only a first cut: the check is
 #: the labeller's.
 TURN_ROOM_M = 0.9
-#: Candidate zones checked in one layout before it settles for fewer zones.
-_ZONE_CHECKS = 60
+#: Candidate points checked in one band of a layout before it goes without a zone.
+_BAND_CHECKS = 20
 _ATTEMPTS = 50
 
 
@@ -229,28 +231,33 @@ def _box_gap(a: Box, b: Box) -> float:
 def _zones(
     probe: World, reach: Passability, rng: np.random.Generator, n_zones: int
 ) -> tuple[StartZone, ...] | None:
-    """Zone 0 (``probe``'s only one) and others at random open points it reaches,
-    :data:`ZONE_SPACING_M` apart, each kept only if it is fair (:meth:`StartCheck.fair`); None
-    when zone 0 is not."""
+    """Zone 0 (``probe``'s only one) and one zone in each of ``n_zones - 1`` bands across
+    the goal direction, so starts spread over the course as in the paper's arena: at a
+    random open point zone 0 reaches, :data:`ZONE_SPACING_M` from the others, kept only
+    if it is fair (:meth:`StartCheck.fair`). A band with no fair point in
+    :data:`_BAND_CHECKS` tries has no zone. None when zone 0 is not fair."""
     first = probe.start_zones[0]
     check = StartCheck(probe)
     if not check.fair(first):
         return None
     j, i = np.nonzero(reach.reachable & (reach.clearance > first.r + TURN_ROOM_M))
     xs, ys = (i + 0.5) * reach.cell_m, (j + 0.5) * reach.cell_m
-    keep = ys <= probe.length - 3.0
-    candidates = np.column_stack([xs[keep], ys[keep]])
-    zones, checks = [first], 0
-    for cx, cy in candidates[rng.permutation(len(candidates))]:
-        if len(zones) == n_zones or checks == _ZONE_CHECKS:
-            break
-        x, y = _r(cx), _r(cy)
-        if any(math.hypot(x - z.x, y - z.y) < ZONE_SPACING_M for z in zones):
-            continue
-        checks += 1
-        zone = StartZone(x, y, first.r)
-        if check.fair(zone):
-            zones.append(zone)
+    zones = [first]
+    edges = np.linspace(first.y + ZONE_SPACING_M, probe.length - 3.0, max(n_zones, 1))
+    for lo, hi in itertools.pairwise(edges):
+        band = np.flatnonzero((ys >= lo) & (ys < hi))
+        checks = 0
+        for k in band[rng.permutation(len(band))]:
+            x, y = _r(xs[k]), _r(ys[k])
+            if any(math.hypot(x - z.x, y - z.y) < ZONE_SPACING_M for z in zones):
+                continue
+            zone = StartZone(x, y, first.r)
+            if check.fair(zone):
+                zones.append(zone)
+                break
+            checks += 1
+            if checks == _BAND_CHECKS:
+                break
     return tuple(zones)
 
 

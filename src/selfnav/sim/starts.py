@@ -31,9 +31,13 @@ from selfnav.sim.world import World
 SAFETY_HORIZON = 14
 #: Yaws tried at each point of a start zone.
 YAWS = 16
-#: Rings of points checked in a zone (fractions of its radius) and points on each:
-#: the rim first, where starts are most often doomed.
-_RINGS = ((0.0, 1), (1.0, 16), (0.5, 8))
+#: Rings of points checked in a zone (fractions of its radius) and points on each.
+_RINGS = ((0.0, 1), (0.5, 8), (1.0, 16))
+#: Poses labelled at once by :meth:`StartCheck.fair`, which stops at the first doomed one.
+_BATCH = 48
+#: Shallower safety horizons :meth:`StartCheck.fair` tries first: a pose doomed within
+#: one is doomed at any depth, and proving it costs a far smaller search.
+_SCREEN_HORIZONS = (4, 8)
 
 
 class StartCheck:
@@ -43,24 +47,26 @@ class StartCheck:
     def __init__(self, world: World, robot: RobotConfig | None = None) -> None:
         self.world = world
         self.robot = robot or RobotConfig()
-        self._labeller = BranchingLabeller(Arena.build(world, self.robot), 0, SAFETY_HORIZON)
+        arena = Arena.build(world, self.robot)
+        self._labeller = BranchingLabeller(arena, 0, SAFETY_HORIZON)
+        self._screens = [BranchingLabeller(arena, 0, s) for s in _SCREEN_HORIZONS]
 
-    def poses(self, zone: StartZone) -> list[NDArray[np.float64]]:
-        """Poses ``[x, y, yaw]`` checked in ``zone``, one batch per ring: the points
-        where the bumper fits, each at :data:`YAWS` yaws."""
-        need = fit_radius(self.robot)
+    def poses(self, zone: StartZone) -> NDArray[np.float64]:
+        """Poses ``[x, y, yaw]`` checked in ``zone``: the points where the bumper fits,
+        each at :data:`YAWS` yaws; the centre's first, then from the most cramped point
+        to the least, so a zone that is not fair shows it early."""
+        points = np.concatenate(
+            [
+                np.stack([zone.x + f * zone.r * np.cos(a), zone.y + f * zone.r * np.sin(a)], 1)
+                for f, n in _RINGS
+                for a in [2 * math.pi * np.arange(n) / n]
+            ]
+        )
+        clearance = self.world.clearance(points)
+        order = np.concatenate([[0], 1 + np.argsort(clearance[1:], kind="stable")])
+        points = points[order[clearance[order] > fit_radius(self.robot)]]
         yaws = np.linspace(-math.pi, math.pi, YAWS, endpoint=False)
-        batches = []
-        for ring, n in _RINGS:
-            angles = 2 * math.pi * np.arange(n) / n
-            radius = ring * zone.r
-            x, y = zone.x + radius * np.cos(angles), zone.y + radius * np.sin(angles)
-            points = np.stack([x, y], 1)
-            points = points[self.world.clearance(points) > need]
-            batches.append(
-                np.column_stack([np.repeat(points, len(yaws), 0), np.tile(yaws, len(points))])
-            )
-        return batches
+        return np.column_stack([np.repeat(points, len(yaws), 0), np.tile(yaws, len(points))])
 
     def doomed(self, poses: NDArray[np.float64]) -> NDArray[np.bool_]:
         """Which of ``poses`` (n, 3) have no move that survives :data:`SAFETY_HORIZON`
@@ -68,14 +74,19 @@ class StartCheck:
         return ~np.any(self._labeller.label(poses).safe, axis=1)
 
     def fair(self, zone: StartZone) -> bool:
-        """Whether no start checked in ``zone`` is doomed (stops at the first ring with
-        one)."""
-        return not any(self.doomed(p).any() for p in self.poses(zone))
+        """Whether no start checked in ``zone`` is doomed (stops at the first)."""
+        poses = self.poses(zone)
+        batches = [poses[k : k + _BATCH] for k in range(0, len(poses), _BATCH)]
+        return all(
+            labeller.label(b).safe.any(axis=1).all()
+            for labeller in (*self._screens, self._labeller)
+            for b in batches
+        )
 
     def counts(self) -> list[tuple[int, int]]:
         """Per start zone, ``(doomed, checked)`` starts."""
         out = []
         for zone in self.world.start_zones:
-            poses = np.concatenate(self.poses(zone))
+            poses = self.poses(zone)
             out.append((int(self.doomed(poses).sum()), len(poses)))
         return out

@@ -62,8 +62,8 @@ class SelfTrainConfig:
         policy_starts: ``anywhere`` or ``zones``: where a driven robot starts again.
             Anywhere: since the built layouts' zones are fair (in the open), zone starts
             no longer show the network the cramped spots it must escape; on fair
-            worlds, two full runs each finished more office traverses from anywhere
-            (52 and 55 % against 31 and 50 %; BENCHMARKS.md, "Fair start zones").
+            worlds, full runs of three seeds finished more office traverses from
+            anywhere (52 % against 42 % on average; BENCHMARKS.md, "Fair start zones").
         train: the training settings (round 0: a fresh network).
         warm_epochs: epochs of rounds k >= 1, which start from round k - 1's network and
             train on every round's states so far (0: a fresh network, ``train.epochs``).

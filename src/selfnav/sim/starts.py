@@ -54,7 +54,9 @@ class StartCheck:
     def poses(self, zone: StartZone) -> NDArray[np.float64]:
         """Poses ``[x, y, yaw]`` checked in ``zone``: the points where the bumper fits,
         each at :data:`YAWS` yaws; the centre's first, then from the most cramped point
-        to the least, so a zone that is not fair shows it early."""
+        to the least, so a zone that is not fair shows it early. A point fits when its
+        clearance exceeds :func:`fit_radius`: exact for the disc bumper; a rectangle
+        that does not fit at some yaw there counts that pose doomed."""
         points = np.concatenate(
             [
                 np.stack([zone.x + f * zone.r * np.cos(a), zone.y + f * zone.r * np.sin(a)], 1)

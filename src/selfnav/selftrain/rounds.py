@@ -2,7 +2,8 @@
 
 Round 0 walks at random from random free poses (broad coverage, no network yet);
 round k >= 1 drives the network of round k - 1, with a share ``epsilon`` of
-random moves, from the start zones. Each round drives in its own generated
+random moves, restarting where ``policy_starts`` says (random free poses by default:
+the built layouts' fair zones are in the open). Each round drives in its own generated
 worlds (layout kinds in turn, seeds from :data:`~selfnav.selftrain.config.TRAIN_WORLD_SEED`,
 never an evaluation world), labels every visited state with
 :class:`~selfnav.sim.branching.BranchingLabeller` (the robot's own

@@ -18,8 +18,7 @@ import argparse
 import json
 import time
 
-import numpy as np
-
+from selfnav.evaluation.metrics import summarise
 from selfnav.evaluation.protocol import UNSEEN_WORLD_SEED, RunResult, evaluate
 from selfnav.sim import layouts
 from selfnav.sim.arena_variants import turn_to_goal
@@ -46,26 +45,25 @@ def runs_on(controller: str, kind: str, args: argparse.Namespace) -> list[RunRes
 
 
 def summary(controller: str, kind: str, runs: list[RunResult]) -> dict[str, object]:
-    arrivals = sum(r.metrics.goal_arrivals for r in runs)
-    collisions = sum(r.metrics.collisions for r in runs)
-    success = [r.metrics.success_rate for r in runs if r.metrics.success_rate is not None]
-    direction = [r.metrics.direction for r in runs]
+    """The figures printed for one controller and kind, in percent."""
+    figures = summarise([r.metrics for r in runs])
+    success, direction = figures["success_rate"], figures["direction"]
     return {
         "controller": controller,
         "kind": kind,
-        "runs": len(runs),
-        "arrivals": arrivals,
-        "collisions": collisions,
-        "success_pooled_percent": round(100 * arrivals / max(arrivals + collisions, 1), 1),
-        "success_mean_percent": round(100 * float(np.mean(success)), 1) if success else None,
-        "success_std_percent": round(100 * float(np.std(success, ddof=1)), 1)
-        if len(success) > 1
-        else None,
-        "direction_mean_percent": round(100 * float(np.mean(direction)), 1),
-        "direction_std_percent": round(100 * float(np.std(direction, ddof=1)), 1)
-        if len(direction) > 1
-        else None,
+        "runs": figures["runs"],
+        "arrivals": figures["goal_arrivals"],
+        "collisions": figures["collisions"],
+        "success_pooled_percent": _percent(figures["success_pooled"]),
+        "success_mean_percent": _percent(success["mean"]),
+        "success_std_percent": _percent(success["std"]),
+        "direction_mean_percent": _percent(direction["mean"]),
+        "direction_std_percent": _percent(direction["std"]),
     }
+
+
+def _percent(share: float | None) -> float | None:
+    return None if share is None else round(100 * share, 1)
 
 
 def main() -> None:

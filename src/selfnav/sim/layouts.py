@@ -69,7 +69,7 @@ PASS_CELL_M = 0.1
 GOAL_MARGIN_M = 1.0
 #: Thickness of interior walls, metres.
 WALL_M = 0.15
-#: Radius of the layouts' start zones, metres: zone 0's rim, 1.5 m from the south wall,
+#: Radius of the layouts' start zones, metres: zone 0's rim, 1.7 m from the south wall,
 #: leaves the robot room to turn away from it.
 ZONE_RADIUS_M = 0.3
 #: Least distance between two start zones' centres, metres.
@@ -243,7 +243,7 @@ def _zones(
     j, i = np.nonzero(reach.reachable & (reach.clearance > first.r + TURN_ROOM_M))
     xs, ys = (i + 0.5) * reach.cell_m, (j + 0.5) * reach.cell_m
     zones = [first]
-    edges = np.linspace(first.y + ZONE_SPACING_M, probe.length - 3.0, max(n_zones, 1))
+    edges = np.linspace(first.y + ZONE_SPACING_M, probe.length - 3.0, n_zones)
     for lo, hi in itertools.pairwise(edges):
         band = np.flatnonzero((ys >= lo) & (ys < hi))
         checks = 0

@@ -73,14 +73,14 @@ class StartCheck:
     def doomed(self, poses: NDArray[np.float64]) -> NDArray[np.bool_]:
         """Which of ``poses`` (n, 3) have no move that survives :data:`SAFETY_HORIZON`
         more."""
-        return ~np.any(self._labeller.label(poses).safe, axis=1)
+        return _no_safe_move(self._labeller, poses)
 
     def fair(self, zone: StartZone) -> bool:
         """Whether no start checked in ``zone`` is doomed (stops at the first)."""
         poses = self.poses(zone)
         batches = [poses[k : k + _BATCH] for k in range(0, len(poses), _BATCH)]
-        return all(
-            labeller.label(b).safe.any(axis=1).all()
+        return not any(
+            _no_safe_move(labeller, b).any()
             for labeller in (*self._screens, self._labeller)
             for b in batches
         )
@@ -92,3 +92,7 @@ class StartCheck:
             poses = self.poses(zone)
             out.append((int(self.doomed(poses).sum()), len(poses)))
         return out
+
+
+def _no_safe_move(labeller: BranchingLabeller, poses: NDArray[np.float64]) -> NDArray[np.bool_]:
+    return ~np.any(labeller.label(poses).safe, axis=1)

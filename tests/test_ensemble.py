@@ -129,3 +129,18 @@ def test_selftrain_trains_an_ensemble_per_round_whose_first_member_is_the_single
     assert two["rounds"][1]["policy"] == "round 0 network"
     assert load_model(tmp_path / "two").spec.members == 2
     assert one["rounds"][0]["states"] == two["rounds"][0]["states"]
+
+
+def test_selftrain_cli_ensemble_flag_and_the_full_profile_average_three(tmp_path, capsys):
+    from selfnav.selftrain.config import profile
+
+    assert profile("full").ensemble == 3 and profile("quick").ensemble == 1
+    out = tmp_path / "model"
+    args = ["selftrain", "--out", str(out), "--rounds", "1", "--worlds", "1", "--states", "300"]
+    assert main([*args, "--epochs", "1", "--ensemble", "2", "--quiet"]) == 0
+    assert json.loads((out / "selftrain.json").read_text())["config"]["ensemble"] == 2
+    assert load_model(out).spec.members == 2
+    too_many = ["--out", str(tmp_path / "x"), "--ensemble", str(MAX_MEMBERS + 1), "--quiet"]
+    assert main(["selftrain", *too_many]) == 2
+    assert "ensemble must be in 1.." in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()  # refused before anything was written

@@ -45,6 +45,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         + ", ".join(f"{name} {c.safety_horizon or c.horizon}" for name, c in PROFILES.items())
         + ")",
     )
+    p.add_argument(
+        "--ensemble",
+        type=positive_int,
+        metavar="K",
+        help="networks trained each round on the same states, their logits averaged "
+        "(profile's: " + ", ".join(f"{name} {c.ensemble}" for name, c in PROFILES.items()) + ")",
+    )
     p.add_argument("--seed", type=int, default=0, help="seed, >= 0 (0)")
     p.add_argument("--workers", type=positive_int, default=1, metavar="K", help="processes (1)")
     p.add_argument(
@@ -83,6 +90,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         worlds_per_round=args.worlds,
         states_per_world=args.states,
+        ensemble=args.ensemble,
     )
     if args.epochs:
         config = replace(config, train=replace(config.train, epochs=args.epochs))

@@ -155,6 +155,13 @@ class SelfTrainConfig:
 #: arena's kept (BENCHMARKS.md, "Self-training"), for 40-60 % more CPU.
 _HORIZON = 7
 
+#: The full profile's networks per round: three seeds of training, their logits averaged
+#: (driving too). Over three run seeds on unseen worlds it finished 62 % of the office's
+#: traverses against one network's 52 %, and lifted the default arena's direction from
+#: 95.2 % to 96.1 %, for 1.7 times the run's wall time (BENCHMARKS.md, "An ensemble in
+#: the full profile"). The quick profile keeps one network, for its time budget.
+_FULL_ENSEMBLE = 3
+
 PROFILES = {
     "quick": SelfTrainConfig(
         rounds=2,
@@ -166,7 +173,7 @@ PROFILES = {
         eval_seeds=2,
         eval_decisions=2000,
     ),
-    "full": SelfTrainConfig(horizon=_HORIZON),
+    "full": SelfTrainConfig(horizon=_HORIZON, ensemble=_FULL_ENSEMBLE),
 }
 
 

@@ -129,6 +129,11 @@ def test_selftrain_trains_an_ensemble_per_round_whose_first_member_is_the_single
     assert two["rounds"][1]["policy"] == "round 0 network"
     assert load_model(tmp_path / "two").spec.members == 2
     assert one["rounds"][0]["states"] == two["rounds"][0]["states"]
+    # Two workers train the members in two processes at once: the same model and report.
+    apart = selftrain(tmp_path / "apart", replace(base, rounds=2, ensemble=2), workers=2)
+    assert apart == two
+    for name in ("weights.safetensors", "selftrain.json"):
+        assert (tmp_path / "apart" / name).read_bytes() == (tmp_path / "two" / name).read_bytes()
 
 
 def test_selftrain_cli_ensemble_flag_and_the_full_profile_average_three(tmp_path, capsys):

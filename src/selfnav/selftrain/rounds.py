@@ -59,6 +59,7 @@ from selfnav.executors import (
     unpack_directory,
 )
 from selfnav.model.spec import ModelSpec
+from selfnav.model.training import TrainConfig, TrainResult
 from selfnav.selftrain.config import VALIDATION_KINDS, VALIDATION_WORLD_SEED, SelfTrainConfig
 from selfnav.selftrain.driving import drive
 from selfnav.sim import layouts
@@ -195,6 +196,62 @@ def _map_chunks(
             complete, futures = wait(futures, return_when=FIRST_EXCEPTION)
             for future in complete:
                 done(*future.result())
+
+
+def _train_apart(
+    out: Path,
+    upto: int,
+    config: SelfTrainConfig,
+    spec: ModelSpec,
+    configs: list[TrainConfig],
+    inits: list[dict[str, Any] | None],
+    workers: int,
+) -> tuple[list[TrainResult], float]:
+    """An ensemble's members trained in ``workers`` processes at once, member ``i`` in
+    process ``i % workers``; the results in member order and the workers' CPU seconds.
+
+    Each process renders the round's training set from the shards itself (sending it
+    would cost more), and a member gets the same weights in any group
+    (:func:`selfnav.model.training.train_group`), so ``--workers`` changes no result.
+    """
+    n = min(workers, spec.members)
+    parts = [list(range(i, spec.members, n)) for i in range(n)]
+    with executor("local", n, preload=["selfnav.selftrain.rounds"]) as pool:
+        futures = [
+            pool.submit(
+                _train_members,
+                out,
+                upto,
+                config,
+                spec.network(),
+                [configs[i] for i in part],
+                [inits[i] for i in part],
+            )
+            for part in parts
+        ]
+        done = [future.result() for future in futures]
+    results: list[TrainResult | None] = [None] * spec.members
+    for part, (group, _) in zip(parts, done, strict=True):
+        for i, result in zip(part, group, strict=True):
+            results[i] = result
+    return [r for r in results if r is not None], sum(cpu for _, cpu in done)
+
+
+def _train_members(
+    out: Path,
+    upto: int,
+    config: SelfTrainConfig,
+    network: ModelSpec,
+    configs: list[TrainConfig],
+    inits: list[dict[str, Any] | None],
+) -> tuple[list[TrainResult], float]:
+    """Some of an ensemble's members, in a worker process: results and CPU seconds."""
+    from selfnav.model.training import train_group
+
+    cpu0 = time.process_time()
+    data = _training_set(out, upto, config)
+    group = train_group([data] * len(configs), network, configs, False, inits)
+    return group, time.process_time() - cpu0
 
 
 def _training_set(out: Path, upto: int, config: SelfTrainConfig) -> LabelledSet:
@@ -407,13 +464,19 @@ def _selftrain(
             train_config = replace(config.train, epochs=config.warm_epochs)
         shown = progress and backend == "local"
         configs = [replace(train_config, seed=train_config.seed + i) for i in range(spec.members)]
-        nets = [data] * spec.members
-        group = run_once(backend, address, train_group, nets, spec.network(), configs, shown, inits)
+        training_cpu = 0.0
+        if backend == "local" and workers > 1 and spec.members > 1:
+            group, training_cpu = _train_apart(out, k, config, spec, configs, inits, workers)
+        else:
+            nets = [data] * spec.members
+            group = run_once(
+                backend, address, train_group, nets, spec.network(), configs, shown, inits
+            )
         result = replace(group[0], tensors=spec.join_members([r.tensors for r in group]))
         if spec.members > 1:  # the summary is member 0's; each member's result beside it
             keys = ("final_val_accuracy", "final_val_loss")
             result.summary["members"] = [{key: r.summary[key] for key in keys} for r in group]
-        _lap(timings, f"round {k} training", t0, c0)
+        _lap(timings, f"round {k} training", t0, c0, training_cpu)
         if round_dir.exists():
             shutil.rmtree(round_dir)
         meta = {
@@ -433,7 +496,9 @@ def _selftrain(
         else:
             evaluation = run_once(backend, address, _score_packed, pack_directory(tmp_dir), config)
         _lap(timings, f"round {k} evaluation", t0, c0)
-        training = {k2: v for k2, v in result.summary.items() if k2 != "seconds"}
+        # Timings are in timings.json; how members were grouped depends on --workers.
+        unkept = ("seconds", "seconds_per_network", "group_size")
+        training = {k2: v for k2, v in result.summary.items() if k2 not in unkept}
         summary = {
             "round": k,
             "policy": "random walk" if policy is None else f"round {k - 1} network",

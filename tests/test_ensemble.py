@@ -136,10 +136,10 @@ def test_selftrain_trains_an_ensemble_per_round_whose_first_member_is_the_single
         assert (tmp_path / "apart" / name).read_bytes() == (tmp_path / "two" / name).read_bytes()
 
 
-def test_selftrain_cli_ensemble_flag_and_the_full_profile_average_three(tmp_path, capsys):
+def test_selftrain_cli_ensemble_flag_and_the_profiles_average_three(tmp_path, capsys):
     from selfnav.selftrain.config import profile
 
-    assert profile("full").ensemble == 3 and profile("quick").ensemble == 1
+    assert profile("full").ensemble == profile("quick").ensemble == 3
     out = tmp_path / "model"
     args = ["selftrain", "--out", str(out), "--rounds", "1", "--worlds", "1", "--states", "300"]
     assert main([*args, "--epochs", "1", "--ensemble", "2", "--quiet"]) == 0

@@ -155,12 +155,14 @@ class SelfTrainConfig:
 #: arena's kept (BENCHMARKS.md, "Self-training"), for 40-60 % more CPU.
 _HORIZON = 7
 
-#: The full profile's networks per round: three seeds of training, their logits averaged
-#: (driving too). Over three run seeds on unseen worlds it finished 62 % of the office's
-#: traverses against one network's 52 %, and lifted the default arena's direction from
-#: 95.2 % to 96.1 %, for 1.7 times the run's wall time (BENCHMARKS.md, "An ensemble in
-#: the full profile"). The quick profile keeps one network, for its time budget.
-_FULL_ENSEMBLE = 3
+#: The profiles' networks per round: three seeds of training, their logits averaged
+#: (driving too). Over three run seeds of the full profile on unseen worlds it finished
+#: 62 % of the office's traverses against one network's 52 %, and lifted the default
+#: arena's direction from 95.2 % to 96.1 %; the quick profile's network went from 97.8 %
+#: to 99.7 % success there, and from 88.7-98.7 % to 98.8-100 % on the box kinds. With
+#: ``--workers 2`` two members train at once, so the quick run still takes 2-3 minutes
+#: on two cores (BENCHMARKS.md, "An ensemble in the full profile").
+_ENSEMBLE = 3
 
 PROFILES = {
     "quick": SelfTrainConfig(
@@ -172,8 +174,9 @@ PROFILES = {
         ),
         eval_seeds=2,
         eval_decisions=2000,
+        ensemble=_ENSEMBLE,
     ),
-    "full": SelfTrainConfig(horizon=_HORIZON, ensemble=_FULL_ENSEMBLE),
+    "full": SelfTrainConfig(horizon=_HORIZON, ensemble=_ENSEMBLE),
 }
 
 

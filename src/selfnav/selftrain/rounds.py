@@ -38,7 +38,7 @@ import shutil
 import tempfile
 import time
 from collections.abc import Callable
-from concurrent.futures import FIRST_EXCEPTION, wait
+from concurrent.futures import FIRST_EXCEPTION, as_completed, wait
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -206,6 +206,7 @@ def _train_apart(
     configs: list[TrainConfig],
     inits: list[dict[str, Any] | None],
     workers: int,
+    progress: bool,
 ) -> tuple[list[TrainResult], float]:
     """An ensemble's members trained in ``workers`` processes at once, member ``i`` in
     process ``i % workers``; the results in member order and the workers' CPU seconds.
@@ -213,11 +214,22 @@ def _train_apart(
     Each process renders the round's training set from the shards itself (sending it
     would cost more), and a member gets the same weights in any group
     (:func:`selfnav.model.training.train_group`), so ``--workers`` changes no result.
+    The bar counts networks as their processes finish.
     """
+    from tqdm.auto import tqdm
+
     n = min(workers, spec.members)
     parts = [list(range(i, spec.members, n)) for i in range(n)]
-    with executor("local", n, preload=["selfnav.selftrain.rounds"]) as pool:
-        futures = [
+    results: list[TrainResult | None] = [None] * spec.members
+    cpu = 0.0
+    bar = tqdm(
+        total=spec.members,
+        desc=f"training {spec.members} networks in {n} processes",
+        unit="network",
+        disable=not progress,
+    )
+    with bar, executor("local", n, preload=["selfnav.selftrain.rounds"]) as pool:
+        futures = {
             pool.submit(
                 _train_members,
                 out,
@@ -226,15 +238,16 @@ def _train_apart(
                 spec.network(),
                 [configs[i] for i in part],
                 [inits[i] for i in part],
-            )
+            ): part
             for part in parts
-        ]
-        done = [future.result() for future in futures]
-    results: list[TrainResult | None] = [None] * spec.members
-    for part, (group, _) in zip(parts, done, strict=True):
-        for i, result in zip(part, group, strict=True):
-            results[i] = result
-    return [r for r in results if r is not None], sum(cpu for _, cpu in done)
+        }
+        for future in as_completed(futures):
+            group, seconds = future.result()
+            for i, result in zip(futures[future], group, strict=True):
+                results[i] = result
+            cpu += seconds
+            bar.update(len(group))
+    return [r for r in results if r is not None], cpu
 
 
 def _train_members(
@@ -466,7 +479,7 @@ def _selftrain(
         configs = [replace(train_config, seed=train_config.seed + i) for i in range(spec.members)]
         training_cpu = 0.0
         if backend == "local" and workers > 1 and spec.members > 1:
-            group, training_cpu = _train_apart(out, k, config, spec, configs, inits, workers)
+            group, training_cpu = _train_apart(out, k, config, spec, configs, inits, workers, shown)
         else:
             nets = [data] * spec.members
             group = run_once(

@@ -199,9 +199,7 @@ def _map_chunks(
 
 
 def _train_apart(
-    out: Path,
-    upto: int,
-    config: SelfTrainConfig,
+    data: LabelledSet,
     spec: ModelSpec,
     configs: list[TrainConfig],
     inits: list[dict[str, Any] | None],
@@ -211,8 +209,7 @@ def _train_apart(
     """An ensemble's members trained in ``workers`` processes at once, member ``i`` in
     process ``i % workers``; the results in member order and the workers' CPU seconds.
 
-    Each process renders the round's training set from the shards itself (sending it
-    would cost more), and a member gets the same weights in any group
+    A member gets the same weights in any group
     (:func:`selfnav.model.training.train_group`), so ``--workers`` changes no result.
     The bar counts networks as their processes finish.
     """
@@ -220,7 +217,7 @@ def _train_apart(
 
     n = min(workers, spec.members)
     parts = [list(range(i, spec.members, n)) for i in range(n)]
-    results: list[TrainResult | None] = [None] * spec.members
+    results: dict[int, TrainResult] = {}
     cpu = 0.0
     bar = tqdm(
         total=spec.members,
@@ -232,9 +229,7 @@ def _train_apart(
         futures = {
             pool.submit(
                 _train_members,
-                out,
-                upto,
-                config,
+                data,
                 spec.network(),
                 [configs[i] for i in part],
                 [inits[i] for i in part],
@@ -243,17 +238,14 @@ def _train_apart(
         }
         for future in as_completed(futures):
             group, seconds = future.result()
-            for i, result in zip(futures[future], group, strict=True):
-                results[i] = result
+            results.update(zip(futures[future], group, strict=True))
             cpu += seconds
             bar.update(len(group))
-    return [r for r in results if r is not None], cpu
+    return [results[i] for i in range(spec.members)], cpu
 
 
 def _train_members(
-    out: Path,
-    upto: int,
-    config: SelfTrainConfig,
+    data: LabelledSet,
     network: ModelSpec,
     configs: list[TrainConfig],
     inits: list[dict[str, Any] | None],
@@ -262,7 +254,6 @@ def _train_members(
     from selfnav.model.training import train_group
 
     cpu0 = time.process_time()
-    data = _training_set(out, upto, config)
     group = train_group([data] * len(configs), network, configs, False, inits)
     return group, time.process_time() - cpu0
 
@@ -479,7 +470,7 @@ def _selftrain(
         configs = [replace(train_config, seed=train_config.seed + i) for i in range(spec.members)]
         training_cpu = 0.0
         if backend == "local" and workers > 1 and spec.members > 1:
-            group, training_cpu = _train_apart(out, k, config, spec, configs, inits, workers, shown)
+            group, training_cpu = _train_apart(data, spec, configs, inits, workers, shown)
         else:
             nets = [data] * spec.members
             group = run_once(

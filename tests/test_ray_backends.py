@@ -10,6 +10,7 @@ import itertools
 import json
 import threading
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -128,8 +129,9 @@ def test_reproduce_on_ray_writes_the_same_steps_and_results_as_local(local_ray, 
     assert (tmp_path / "ray" / "results.json").read_bytes() == local_json
 
 
-def test_selftrain_on_ray_writes_the_same_model_and_report_as_local(local_ray, tmp_path):
-    config = tiny_selftrain_config()
+@pytest.mark.parametrize("ensemble", [1, 2], ids=["one network", "members as tasks"])
+def test_selftrain_on_ray_writes_the_same_model_and_report_as_local(local_ray, tmp_path, ensemble):
+    config = replace(tiny_selftrain_config(), ensemble=ensemble)
     here = selftrain(tmp_path / "local", config, workers=2)
     there = selftrain(tmp_path / "ray", config, workers=2, backend="ray")
     assert there == here

@@ -204,28 +204,32 @@ def _train_apart(
     configs: list[TrainConfig],
     inits: list[dict[str, Any] | None],
     workers: int,
+    backend: str,
+    address: str | None,
     progress: bool,
 ) -> tuple[list[TrainResult], float]:
-    """An ensemble's members trained in ``workers`` processes at once, member ``i`` in
-    process ``i % workers``; the results in member order and the workers' CPU seconds.
+    """An ensemble's members trained in ``workers`` processes or Ray tasks at once,
+    member ``i`` in the ``i % workers``-th; the results in member order and the
+    workers' CPU seconds.
 
     A member gets the same weights in any group
-    (:func:`selfnav.model.training.train_group`), so ``--workers`` changes no result.
-    The bar counts networks as their processes finish.
+    (:func:`selfnav.model.training.train_group`), so ``--workers`` and ``--backend``
+    change no result. The bar counts networks as their groups finish.
     """
     from tqdm.auto import tqdm
 
     n = min(workers, spec.members)
+    where = "Ray tasks" if backend == "ray" else "processes"
     parts = [list(range(i, spec.members, n)) for i in range(n)]
     results: dict[int, TrainResult] = {}
     cpu = 0.0
     bar = tqdm(
         total=spec.members,
-        desc=f"training {spec.members} networks in {n} processes",
+        desc=f"training {spec.members} networks in {n} {where}",
         unit="network",
         disable=not progress,
     )
-    with bar, executor("local", n, preload=["selfnav.selftrain.rounds"]) as pool:
+    with bar, executor(backend, n, address, preload=["selfnav.selftrain.rounds"]) as pool:
         futures = {
             pool.submit(
                 _train_members,
@@ -466,13 +470,15 @@ def _selftrain(
         if policy is not None and config.warm_epochs:
             inits = [*spec.split_members(load_model(policy).tensors)]
             train_config = replace(config.train, epochs=config.warm_epochs)
-        shown = progress and backend == "local"
         configs = [replace(train_config, seed=train_config.seed + i) for i in range(spec.members)]
         training_cpu = 0.0
-        if backend == "local" and workers > 1 and spec.members > 1:
-            group, training_cpu = _train_apart(data, spec, configs, inits, workers, shown)
+        if workers > 1 and spec.members > 1:
+            group, training_cpu = _train_apart(
+                data, spec, configs, inits, workers, backend, address, progress
+            )
         else:
             nets = [data] * spec.members
+            shown = progress and backend == "local"  # a Ray task's bar would not show
             group = run_once(
                 backend, address, train_group, nets, spec.network(), configs, shown, inits
             )

@@ -250,3 +250,42 @@ def test_a_deeper_safety_horizon_labels_fewer_moves_safe_on_the_same_states(tmp_
         == 2
     )
     assert "safety_horizon must be in 5.." in capsys.readouterr().err
+
+
+def test_realism_reads_noisy_images_at_the_same_states_with_the_same_exact_labels(tmp_path, capsys):
+    from selfnav.data import records
+
+    base = ["selftrain", "--rounds", "1", "--worlds", "2", "--states", "300", "--epochs", "1"]
+    clean, real = tmp_path / "none", tmp_path / "real"
+    assert main([*base, "--out", str(clean), "--quiet"]) == 0
+    assert main([*base, "--out", str(real), "--realism", "none,harsh", "--quiet"]) == 0
+    assert "realism" not in json.loads((clean / "selftrain.json").read_text())["config"]
+    assert json.loads((real / "selftrain.json").read_text())["config"]["realism"] == [
+        "none",
+        "harsh",
+    ]
+    a = records.read_records(clean / "data" / "round-00")
+    b = records.read_records(real / "data" / "round-00")
+    assert a.column("x").equals(b.column("x")) and a.column("safe").equals(b.column("safe"))
+    # Shard w is world w: world 0 read with perfect sensors, world 1 with harsh ones.
+    (_, clean0), (_, clean1) = records.iter_shards(clean / "data" / "round-00")
+    (_, real0), (_, real1) = records.iter_shards(real / "data" / "round-00")
+    assert real0.column("ranges").equals(clean0.column("ranges"))
+    noisy, exact = (np.array(t.column("ranges").to_pylist()) for t in (real1, clean1))
+    assert np.isnan(noisy).any() and not np.isnan(exact).any()
+    assert not real1.column("bearing_deg").equals(clean1.column("bearing_deg"))
+    capsys.readouterr()
+    assert main([*base, "--out", str(tmp_path / "bad"), "--realism", "foggy"]) == 2
+    assert "realism: need one or more of none, urg04lx, harsh" in capsys.readouterr().err
+    assert not (tmp_path / "bad").exists()
+
+
+def test_driving_records_the_move_each_state_was_arrived_by():
+    from selfnav.sim.kinematics import RobotConfig
+
+    visits = drive(World.generate(seed=7), None, 400, np.random.default_rng(0), max_episode=20)
+    moves = RobotConfig().move_table()
+    for robot_episode in np.unique(visits.episodes):
+        rows = np.flatnonzero(visits.episodes == robot_episode)
+        assert np.array_equal(visits.motion[rows[0]], [0.0, 0.0])
+        assert np.array_equal(visits.motion[rows[1:]], moves[visits.decisions[rows[:-1]]])

@@ -35,6 +35,11 @@ def _number(text: str, kind: type, wanted: str, ok) -> float:
     return value
 
 
+def names(text: str) -> tuple[str, ...]:
+    """A comma-separated list of names (blanks dropped)."""
+    return tuple(k.strip() for k in text.split(",") if k.strip())
+
+
 def finite(text: str) -> float:
     """A finite number."""
     return _number(text, float, "a finite number", math.isfinite)

@@ -17,6 +17,7 @@ from selfnav.cli.args import (
     capped_workers,
     check_output_dir,
     finite,
+    names,
     non_negative_int,
     output_path,
     positive_int,
@@ -122,13 +123,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         "suite.md, suite.png",
     )
     g.add_argument(
-        "--suite-worlds", type=_names, default=WORLDS, metavar="K1,K2", help="world kinds (all)"
+        "--suite-worlds", type=names, default=WORLDS, metavar="K1,K2", help="world kinds (all)"
     )
     g.add_argument(
-        "--suite-realism", type=_names, default=PROFILES, metavar="R1,R2", help="profiles (all)"
+        "--suite-realism", type=names, default=PROFILES, metavar="R1,R2", help="profiles (all)"
     )
     g.add_argument(
-        "--suite-motion", type=_names, default=MOTIONS, metavar="static,moving", help="(both)"
+        "--suite-motion", type=names, default=MOTIONS, metavar="static,moving", help="(both)"
     )
     g.add_argument(
         "--suite-movers",
@@ -143,10 +144,6 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="only the CONTROLLERs given, not expert, vfh, potential-field and greedy",
     )
     p.set_defaults(func=run)
-
-
-def _names(text: str) -> tuple[str, ...]:
-    return tuple(k.strip() for k in text.split(",") if k.strip())
 
 
 def run_suite_command(args: argparse.Namespace) -> int:

@@ -10,9 +10,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from selfnav.cli.args import positive_int
+from selfnav.cli.args import names, positive_int
 from selfnav.collection.config import BACKENDS
 from selfnav.selftrain.config import PROFILES
+from selfnav.sim.realism import PROFILES as REALISM_PROFILES
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -51,6 +52,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="K",
         help="networks trained each round on the same states, their logits averaged "
         "(profile's: " + ", ".join(f"{name} {c.ensemble}" for name, c in PROFILES.items()) + ")",
+    )
+    p.add_argument(
+        "--realism",
+        type=names,
+        metavar="P1,P2",
+        help="sensor realism the training images are read with, world by world in turn "
+        f"({', '.join(REALISM_PROFILES)}; the labels stay exact; profile's: none)",
     )
     p.add_argument("--seed", type=int, default=0, help="seed, >= 0 (0)")
     p.add_argument("--workers", type=positive_int, default=1, metavar="K", help="processes (1)")
@@ -91,6 +99,7 @@ def run(args: argparse.Namespace) -> int:
         worlds_per_round=args.worlds,
         states_per_world=args.states,
         ensemble=args.ensemble,
+        realism=args.realism,
     )
     if args.epochs:
         config = replace(config, train=replace(config.train, epochs=args.epochs))

@@ -29,13 +29,11 @@ from selfnav.collection.unsupervised import PaperRules, RawRecords, Unsupervised
 from selfnav.controllers.expert import ExpertConfig
 from selfnav.data import records
 from selfnav.data.dataset import ShardEntry, write_listed_shard
-from selfnav.frames import yaw_to_bearing_deg
 from selfnav.sim.compiled import Arena
 from selfnav.sim.kinematics import RobotConfig
 from selfnav.sim.lidar import Lidar
-from selfnav.sim.nearest import grid_clearance
-from selfnav.sim.real_lidar import RealLidar
-from selfnav.sim.realism import Realism, compass_errors_deg
+from selfnav.sim.real_lidar import real_readings
+from selfnav.sim.realism import Realism
 from selfnav.sim.world import World
 
 
@@ -44,10 +42,6 @@ class CollectionError(ValueError, RuntimeError):
 
     A ``ValueError`` (the command line prints it as one line), and still the
     ``RuntimeError`` it was before."""
-
-
-#: Rows scanned per compiled call when a chunk's table is built (bounds memory).
-SCAN_BLOCK = 4096
 
 
 def records_table(
@@ -65,31 +59,15 @@ def records_table(
     record's arrival command, a move lasting ``period_s``) and the compass
     readings get the profile's errors, drawn from ``noise_rng``.
     """
-    lidar = lidar or Lidar(world.obstacles)
-    realism = Realism.profile(config.realism)
-    # The realistic lidar and the generator every error is drawn from.
-    noisy: tuple[RealLidar, np.random.Generator] | None = None
-    if realism.active:
-        if noise_rng is None:
-            raise ValueError("a collection with realism needs its noise_rng")
-        period = period_s or RobotConfig().decision_period_s
-        noisy = (RealLidar(lidar, realism.lidar, period), noise_rng)
-    n = len(raw)
-    ranges = np.empty((n, lidar.config.beams), dtype=np.float32)
-    for start in range(0, n, SCAN_BLOCK):
-        block = raw.poses[start : start + SCAN_BLOCK]
-        if noisy is None:
-            ranges[start : start + len(block)] = lidar.scan_many(block)
-        else:
-            motion = raw.arrivals[start : start + SCAN_BLOCK]
-            ranges[start : start + len(block)] = noisy[0].scan_many(block, noisy[1], motion)
-    if n and raw.episodes.max() >= EPISODE_STRIDE:
+    if len(raw) and raw.episodes.max() >= EPISODE_STRIDE:
         raise CollectionError(f"chunk {chunk}: more than {EPISODE_STRIDE} runs; use smaller chunks")
-    bearings = yaw_to_bearing_deg(raw.poses[:, 2]) if n else np.empty(0)
-    if noisy is not None and realism.compass.active and n:
-        clearance = grid_clearance(world.obstacles, raw.poses[:, :2])
-        errors = compass_errors_deg(realism.compass, raw.poses[:, :2], clearance, noisy[1])
-        bearings = (bearings + errors) % 360.0
+    period = period_s or RobotConfig().decision_period_s
+    realism = Realism.profile(config.realism)
+    if realism.active and noise_rng is None:
+        raise ValueError("a collection with realism needs its noise_rng")
+    ranges, bearings = real_readings(
+        world, raw.poses, realism, noise_rng, period, raw.arrivals, lidar
+    )
     return records.decision_table(
         ranges,
         raw.poses,

@@ -15,6 +15,7 @@ from selfnav.model.spec import MAX_MEMBERS, DecisionRule
 from selfnav.model.training import TrainConfig
 from selfnav.sim.branching import MAX_SAFETY_HORIZON
 from selfnav.sim.layouts import KINDS, check_kinds
+from selfnav.sim.realism import PROFILES as REALISM_PROFILES
 
 #: Training worlds are generated with seeds from here on: far from the default arena
 #: (0) and from the evaluation's unseen worlds (1000 + k), so none is ever trained on.
@@ -71,6 +72,10 @@ class SelfTrainConfig:
         eval_seeds, eval_decisions: each round's score on each validation world.
         ensemble: networks trained each round on the same states (seeds ``train.seed``
             + 0, 1, ...), kept as one model that averages their logits (1: one network).
+        realism: sensor realism profiles (:data:`selfnav.sim.realism.PROFILES`) the
+            training images are read with, world by world in turn: the network learns
+            from noisy scans and headings while its labels stay exact (the simulator's
+            true state). ``("none",)``: perfect sensors.
     """
 
     rounds: int = 3
@@ -99,6 +104,7 @@ class SelfTrainConfig:
     eval_seeds: int = 3
     eval_decisions: int = 3000
     ensemble: int = 1
+    realism: tuple[str, ...] = ("none",)
 
     def __post_init__(self) -> None:
         if self.rounds < 1:
@@ -125,6 +131,12 @@ class SelfTrainConfig:
             raise ValueError("eval_seeds and eval_decisions must be >= 1")
         if not 1 <= self.ensemble <= MAX_MEMBERS:
             raise ValueError(f"ensemble must be in 1..{MAX_MEMBERS}, got {self.ensemble}")
+        unknown = [r for r in self.realism if r not in REALISM_PROFILES]
+        if not self.realism or unknown:
+            raise ValueError(
+                f"realism: need one or more of {', '.join(REALISM_PROFILES)}, got "
+                f"{list(self.realism)!r}"
+            )
 
     def with_seed(self, seed: int) -> SelfTrainConfig:
         """The same run with another seed (the training seed follows it)."""
@@ -141,7 +153,14 @@ class SelfTrainConfig:
             del out["safety_horizon"]
         if self.ensemble == 1:
             del out["ensemble"]
+        out["realism"] = list(self.realism)
+        if self.realism == ("none",):
+            del out["realism"]
         return out
+
+    def realism_of(self, world_index: int) -> str:
+        """The sensor realism profile world ``world_index`` of a round is read with."""
+        return self.realism[world_index % len(self.realism)]
 
     def world_of(self, round_index: int, world_index: int) -> tuple[str, int]:
         """Layout kind and generator seed of one round's world."""

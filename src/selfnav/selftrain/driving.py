@@ -42,6 +42,8 @@ class Visits:
         episodes: (n,) a number per episode (robot run between resets).
         steps: (n,) decision index within its episode.
         collisions, arrivals: how the drive's finished episodes ended.
+        motion: (n, 2) ``[linear_m, angular_rad]`` of the move that ended at each state
+            (zeros where an episode starts): what a scan taking time is skewed along.
     """
 
     poses: NDArray[np.float64]
@@ -52,6 +54,7 @@ class Visits:
     steps: NDArray[np.int64]
     collisions: int
     arrivals: int
+    motion: NDArray[np.float64]
 
 
 def _random_pose(arena: Arena, rng: np.random.Generator, starts: str) -> tuple[float, float, float]:
@@ -115,7 +118,10 @@ def drive(
     episode = np.arange(robots, dtype=np.int64)
     step = np.zeros(robots, dtype=np.int64)
     next_episode = robots
+    moves = sim.robot.move_table()
+    last = np.zeros((robots, 2))  # the move each robot arrived by
     out_poses, out_ranges, out_bearings, out_dec, out_ep, out_step = [], [], [], [], [], []
+    out_motion = []
     collisions = arrivals = taken = 0
     while taken < states:
         k = min(robots, states - taken)
@@ -135,7 +141,9 @@ def drive(
         out_dec.append(decisions.astype(np.int8))
         out_ep.append(episode[:k].copy())
         out_step.append(step[:k].copy())
+        out_motion.append(last[:k].copy())
         taken += k
+        last[:k] = moves[decisions]
         ends, hit, _ = sim.step_many(p, decisions)
         goal = ends[:, 0] * arena.goal[0] + ends[:, 1] * arena.goal[1] >= arena.goal[2]
         step[:k] += 1
@@ -146,6 +154,7 @@ def drive(
         for i in np.flatnonzero(restart):
             poses[i] = _random_pose(arena, rng, starts)
             episode[i], step[i] = next_episode, 0
+            last[i] = 0.0
             next_episode += 1
     return Visits(
         np.concatenate(out_poses),
@@ -156,4 +165,5 @@ def drive(
         np.concatenate(out_step),
         collisions,
         arrivals,
+        np.concatenate(out_motion),
     )

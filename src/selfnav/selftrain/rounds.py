@@ -65,6 +65,9 @@ from selfnav.selftrain.driving import drive
 from selfnav.sim import layouts
 from selfnav.sim.branching import BranchingLabeller
 from selfnav.sim.compiled import Arena
+from selfnav.sim.kinematics import RobotConfig
+from selfnav.sim.real_lidar import real_readings
+from selfnav.sim.realism import Realism
 
 SELFTRAIN_FORMAT = "selfnav-selftrain/1"
 REPORT_FILE = "selftrain.json"
@@ -113,6 +116,18 @@ def label_chunk(
         )
     labeller = BranchingLabeller(Arena.build(world), config.horizon, config.safety_horizon)
     labels = labeller.label(visits.poses)
+    realism = Realism.profile(config.realism_of(world_index))
+    if realism.active:  # the images a real robot would see; the labels stay exact
+        noise = np.random.SeedSequence(config.seed, spawn_key=(round_index, world_index, 1))
+        ranges, bearings = real_readings(
+            world,
+            visits.poses,
+            realism,
+            np.random.Generator(np.random.PCG64(noise)),
+            RobotConfig().decision_period_s,
+            visits.motion,
+        )
+        visits = replace(visits, ranges=ranges, bearings_deg=bearings)
     taken = visits.decisions.astype(np.intp) - 1
     good = labels.safe[np.arange(len(taken)), taken]
     table = records.decision_table(

@@ -12,10 +12,20 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from selfnav.frames import yaw_to_bearing_deg
 from selfnav.sim.lidar import Lidar
 from selfnav.sim.movers import MoverField, MoverLidar, lidar_for
-from selfnav.sim.realism import LidarRealism, nearest_beams, range_errors, urg_config
+from selfnav.sim.nearest import grid_clearance
+from selfnav.sim.realism import (
+    LidarRealism,
+    Realism,
+    compass_errors_deg,
+    nearest_beams,
+    range_errors,
+    urg_config,
+)
 from selfnav.sim.skew import skewed_scans
+from selfnav.sim.world import World
 
 
 class RealLidar:
@@ -73,3 +83,45 @@ class RealLidar:
                 ranges, index = np.ascontiguousarray(ranges[:, index]), None
             ranges = self.lidar.add_noise(ranges, rng)
         return range_errors(ranges, self.realism, c, rng, index)
+
+
+#: Rows scanned per compiled call by :func:`real_readings` (bounds memory).
+SCAN_BLOCK = 4096
+
+
+def real_readings(
+    world: World,
+    poses: NDArray[np.float64],
+    realism: Realism,
+    rng: np.random.Generator | None,
+    period_s: float,
+    motion: NDArray[np.float64] | None = None,
+    lidar: Lidar | None = None,
+) -> tuple[NDArray[np.float32], NDArray[np.float64]]:
+    """Scans (n, beams) and compass bearings (n,) read at poses (n, 3), as a robot with
+    ``realism`` reads them: exactly when it is off; else with its lidar errors (the scans
+    skewed along ``motion``, (n, 2) ``[linear_m, angular_rad]`` per move of ``period_s``,
+    when given) and compass errors, all drawn from ``rng``, scans first.
+    """
+    lidar = lidar or Lidar(world.obstacles)
+    # The realistic lidar and the generator every error is drawn from.
+    noisy: tuple[RealLidar, np.random.Generator] | None = None
+    if realism.active:
+        if rng is None:
+            raise ValueError("readings with realism need a generator to draw errors from")
+        noisy = (RealLidar(lidar, realism.lidar, period_s), rng)
+    n = len(poses)
+    ranges = np.empty((n, lidar.config.beams), dtype=np.float32)
+    for start in range(0, n, SCAN_BLOCK):
+        block = poses[start : start + SCAN_BLOCK]
+        if noisy is None:
+            ranges[start : start + len(block)] = lidar.scan_many(block)
+        else:
+            arrival = None if motion is None else motion[start : start + SCAN_BLOCK]
+            ranges[start : start + len(block)] = noisy[0].scan_many(block, noisy[1], arrival)
+    bearings = yaw_to_bearing_deg(poses[:, 2]) if n else np.empty(0)
+    if noisy is not None and realism.compass.active and n:
+        clearance = grid_clearance(world.obstacles, poses[:, :2])
+        errors = compass_errors_deg(realism.compass, poses[:, :2], clearance, noisy[1])
+        bearings = (bearings + errors) % 360.0
+    return ranges, bearings

@@ -254,6 +254,8 @@ def test_a_deeper_safety_horizon_labels_fewer_moves_safe_on_the_same_states(tmp_
 
 def test_realism_reads_noisy_images_at_the_same_states_with_the_same_exact_labels(tmp_path, capsys):
     from selfnav.data import records
+    from selfnav.selftrain.rounds import training_realism
+    from selfnav.sim.realism import Realism
 
     base = ["selftrain", "--rounds", "1", "--worlds", "2", "--states", "300", "--epochs", "1"]
     clean, real = tmp_path / "none", tmp_path / "real"
@@ -274,6 +276,11 @@ def test_realism_reads_noisy_images_at_the_same_states_with_the_same_exact_label
     noisy, exact = (np.array(t.column("ranges").to_pylist()) for t in (real1, clean1))
     assert np.isnan(noisy).any() and not np.isnan(exact).any()
     assert not real1.column("bearing_deg").equals(clean1.column("bearing_deg"))
+    # Spurious short returns are left out: the true world's labels would teach ignoring them.
+    harsh, taught = Realism.profile("harsh"), training_realism("harsh")
+    assert taught.lidar.spurious_prob == 0 < harsh.lidar.spurious_prob
+    assert replace(taught.lidar, spurious_prob=harsh.lidar.spurious_prob) == harsh.lidar
+    assert (taught.compass, taught.motion) == (harsh.compass, harsh.motion)
     capsys.readouterr()
     assert main([*base, "--out", str(tmp_path / "bad"), "--realism", "foggy"]) == 2
     assert "realism: need one or more of none, urg04lx, harsh" in capsys.readouterr().err

@@ -131,6 +131,8 @@ class SelfTrainConfig:
             raise ValueError("eval_seeds and eval_decisions must be >= 1")
         if not 1 <= self.ensemble <= MAX_MEMBERS:
             raise ValueError(f"ensemble must be in 1..{MAX_MEMBERS}, got {self.ensemble}")
+        names = (self.realism,) if isinstance(self.realism, str) else tuple(self.realism)
+        object.__setattr__(self, "realism", names)
         unknown = [r for r in self.realism if r not in REALISM_PROFILES]
         if not self.realism or unknown:
             raise ValueError(

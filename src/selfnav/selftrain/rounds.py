@@ -116,7 +116,7 @@ def label_chunk(
         )
     labeller = BranchingLabeller(Arena.build(world), config.horizon, config.safety_horizon)
     labels = labeller.label(visits.poses)
-    realism = Realism.profile(config.realism_of(world_index))
+    realism = training_realism(config.realism_of(world_index))
     if realism.active:  # the images a real robot would see; the labels stay exact
         noise = np.random.SeedSequence(config.seed, spawn_key=(round_index, world_index, 1))
         ranges, bearings = real_readings(
@@ -160,6 +160,14 @@ def label_chunk(
         "arrivals": visits.arrivals,
     }
     return table, stats
+
+
+def training_realism(name: str) -> Realism:
+    """Profile ``name`` as training images are read with it: without spurious short
+    returns, which the labels (the true world) would teach the network to ignore,
+    thin posts with them (BENCHMARKS.md, "Sensor realism in training")."""
+    realism = Realism.profile(name)
+    return replace(realism, lidar=replace(realism.lidar, spurious_prob=0.0))
 
 
 def _chunk_job(args: tuple) -> tuple[pa.Table, dict[str, Any], float]:

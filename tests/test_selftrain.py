@@ -252,7 +252,9 @@ def test_a_deeper_safety_horizon_labels_fewer_moves_safe_on_the_same_states(tmp_
     assert "safety_horizon must be in 5.." in capsys.readouterr().err
 
 
-def test_realism_reads_noisy_images_at_the_same_states_with_the_same_exact_labels(tmp_path, capsys):
+def test_realism_reads_noisy_images_at_the_same_states_with_the_same_exact_labels_any_workers(
+    tmp_path, capsys
+):
     from selfnav.data import records
     from selfnav.selftrain.rounds import training_realism
     from selfnav.sim.realism import Realism
@@ -266,6 +268,13 @@ def test_realism_reads_noisy_images_at_the_same_states_with_the_same_exact_label
         "none",
         "harsh",
     ]
+    two = tmp_path / "real2"
+    assert (
+        main([*base, "--out", str(two), "--realism", "none,harsh", "--workers", "2", "--quiet"])
+        == 0
+    )
+    for name in ("selftrain.json", "weights.safetensors"):
+        assert (two / name).read_bytes() == (real / name).read_bytes()
     a = records.read_records(clean / "data" / "round-00")
     b = records.read_records(real / "data" / "round-00")
     assert a.column("x").equals(b.column("x")) and a.column("safe").equals(b.column("safe"))

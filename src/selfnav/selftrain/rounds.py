@@ -8,7 +8,9 @@ worlds (layout kinds in turn, seeds from :data:`~selfnav.selftrain.config.TRAIN_
 never an evaluation world), labels every visited state with
 :class:`~selfnav.sim.branching.BranchingLabeller` (the robot's own
 simulated trials: no human, no planner at run time) and stores them as
-``selfnav-records/2`` shards, one per world. A fresh multi-label network is then
+``selfnav-records/2`` shards, one per world (with ``realism``, the scans and headings
+stored are read as a real sensor would, while the labels stay exact). A fresh
+multi-label network is then
 trained on every round's states so far (the data only grows, as in DAgger),
 starting from the previous round's weights, and scored on validation worlds (an
 arena, corridors, an office and a maze no evaluation or training uses).

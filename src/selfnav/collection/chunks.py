@@ -63,8 +63,6 @@ def records_table(
         raise CollectionError(f"chunk {chunk}: more than {EPISODE_STRIDE} runs; use smaller chunks")
     period = period_s or RobotConfig().decision_period_s
     realism = Realism.profile(config.realism)
-    if realism.active and noise_rng is None:
-        raise ValueError("a collection with realism needs its noise_rng")
     ranges, bearings = real_readings(
         world, raw.poses, realism, noise_rng, period, raw.arrivals, lidar
     )

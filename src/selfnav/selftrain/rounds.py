@@ -83,6 +83,12 @@ def chunk_rng(seed: int, round_index: int, world_index: int) -> np.random.Genera
     return np.random.Generator(np.random.PCG64(sequence))
 
 
+def realism_rng(seed: int, round_index: int, world_index: int) -> np.random.Generator:
+    """The generator of one round's world's sensor errors, apart from its walk's."""
+    sequence = np.random.SeedSequence(seed, spawn_key=(round_index, world_index, 1))
+    return np.random.Generator(np.random.PCG64(sequence))
+
+
 def label_chunk(
     config: SelfTrainConfig, round_index: int, world_index: int, policy_dir: str | None
 ) -> tuple[pa.Table, dict[str, Any]]:
@@ -120,12 +126,11 @@ def label_chunk(
     labels = labeller.label(visits.poses)
     realism = training_realism(config.realism_of(world_index))
     if realism.active:  # the images a real robot would see; the labels stay exact
-        noise = np.random.SeedSequence(config.seed, spawn_key=(round_index, world_index, 1))
         ranges, bearings = real_readings(
             world,
             visits.poses,
             realism,
-            np.random.Generator(np.random.PCG64(noise)),
+            realism_rng(config.seed, round_index, world_index),
             RobotConfig().decision_period_s,
             visits.motion,
         )
